@@ -1,0 +1,47 @@
+"""Configuration of the matched evaluation protocol (no Hydra here; `pgmt.run` composes it)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+DEFAULT_FAMILIES: tuple[str, ...] = ("flat", "slopes", "stairs", "boxes", "rough")
+"""Terrain family names, in `pgmt.terrain.FAMILIES` order."""
+
+
+@dataclass
+class EvalConfig:
+    """Matched-episode evaluation: scale, seed and metric thresholds."""
+
+    protocol_seed: int = 0
+    """Seed of the episode specs (`pgmt.eval.protocol`); same seed = same episodes for every policy."""
+    episodes_per_cell: int = 192
+    """Episodes per (family, level) cell; 5 families x 10 levels x 192 = 9,600 in the paper."""
+    families: list[str] = field(default_factory=lambda: list(DEFAULT_FAMILIES))
+    """Terrain families evaluated (names of `pgmt.terrain.FAMILIES`)."""
+    levels: list[int] = field(default_factory=lambda: list(range(10)))
+    """Terrain levels evaluated (0 = easiest, 9 = hardest, the "L9" column)."""
+    horizon_s: float = 30.0
+    """Episode horizon (s); reaching it without early termination counts as completion."""
+    batch_size: int = 4096
+    """Episodes simulated in lock-step per batch (does not change any episode's spec)."""
+    contact_force_threshold_n: float = 5.0
+    """Foot contact-force norm (N) above which the robot's foot counts as in contact."""
+    result_name: str = "eval_result.json"
+    """File name of the result JSON written into the run folder."""
+
+    def __post_init__(self) -> None:
+        if self.episodes_per_cell < 1:
+            raise ValueError(f"episodes_per_cell={self.episodes_per_cell} must be >= 1")
+        if self.horizon_s <= 0:
+            raise ValueError(f"horizon_s={self.horizon_s} must be > 0")
+        if not self.families or not self.levels:
+            raise ValueError("families and levels must be non-empty")
+
+    @property
+    def num_episodes(self) -> int:
+        """Total episodes = families x levels x episodes_per_cell."""
+        return len(self.families) * len(self.levels) * self.episodes_per_cell
+
+    def horizon_steps(self, control_dt: float) -> int:
+        """Horizon in control steps at ``control_dt`` (s): ``round(horizon_s / control_dt)``."""
+        return int(round(self.horizon_s / control_dt))
