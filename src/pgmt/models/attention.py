@@ -1,0 +1,112 @@
+"""Multi-head cross-attention with optional rotary position embedding (RoPE).
+
+Shapes: queries ``[B, Lq, query_dim]``, keys/values ``[B, L, kv_dim]`` with one flat batch dim;
+callers flatten their leading dims. Attention runs through
+``torch.nn.functional.scaled_dot_product_attention`` unless per-key weights are given (the
+IFM's terrain gate), which need an explicit softmax (a handful of keys, so it is cheap).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+
+def rope_inverse_frequencies(head_dim: int, base: float) -> Tensor:
+    """theta_i = base^(-2i / head_dim), i = 0 .. head_dim/2 - 1; shape ``[head_dim // 2]``."""
+    if head_dim % 2:
+        raise ValueError(f"RoPE needs an even head width, got {head_dim}")
+    return base ** (-torch.arange(0, head_dim, 2, dtype=torch.float64) / head_dim)
+
+
+def rope_cos_sin(positions: Tensor, inv_freq: Tensor) -> tuple[Tensor, Tensor]:
+    """cos and sin of the angles ``positions[l] * inv_freq[i]``, each ``[L, d/2]`` float32,
+    computed in float64."""
+    angles = positions.to(torch.float64)[:, None] * inv_freq.to(torch.float64)[None, :]
+    return angles.cos().float(), angles.sin().float()
+
+
+def rope_rotate(x: Tensor, cos: Tensor, sin: Tensor) -> Tensor:
+    """Rotate channel pairs (x_i, x_{i + d/2}) of ``x [..., L, d]`` by the angles whose
+    ``cos``/``sin`` are ``[L, d/2]`` (see `rope_cos_sin`). Dot products of rotated queries and
+    keys then depend on their positions only through the difference."""
+    cos, sin = cos.to(x.dtype), sin.to(x.dtype)
+    x1, x2 = x.chunk(2, dim=-1)
+    return torch.cat((x1 * cos - x2 * sin, x1 * sin + x2 * cos), dim=-1)
+
+
+def weighted_softmax_attention(q: Tensor, k: Tensor, v: Tensor, key_weight: Tensor) -> Tensor:
+    """Softmax attention whose unnormalised weights are scaled per head and key:
+
+        a_hj = w_hj exp(q_h . k_hj / sqrt(d)) / sum_l w_hl exp(q_h . k_hl / sqrt(d)),
+
+    i.e. a logit bias log(w_hj), but well defined (with a finite gradient in w) at w = 0.
+    q ``[B, H, Lq, d]``, k, v ``[B, H, L, d]``, key_weight ``[H, L]`` (>= 0) -> ``[B, H, Lq, d]``.
+    """
+    logits = (q @ k.transpose(-1, -2)) / math.sqrt(q.shape[-1])  # [B, H, Lq, L]
+    w = key_weight[:, None, :]  # [H, 1, L]
+    # Stabiliser: the largest biased logit (w = 0 keys counted with log(1e-30)); detached since
+    # the softmax does not depend on it.
+    shift = (logits + w.clamp_min(1e-30).log()).amax(dim=-1, keepdim=True).detach()
+    e = w * torch.exp(logits - shift)  # [B, H, Lq, L]
+    return (e / e.sum(dim=-1, keepdim=True)) @ v
+
+
+class MultiHeadCrossAttention(nn.Module):
+    """Project queries and keys/values to ``embed_dim``, split heads, attend, project out.
+
+    Given RoPE tables, queries and keys are rotated by their positions; values are not.
+    Output ``[B, Lq, embed_dim]``.
+    """
+
+    def __init__(
+        self,
+        query_dim: int,
+        kv_dim: int,
+        embed_dim: int,
+        num_heads: int,
+    ) -> None:
+        super().__init__()
+        if embed_dim % num_heads:
+            raise ValueError(f"embed_dim={embed_dim} is not divisible by num_heads={num_heads}")
+        self.embed_dim = embed_dim
+        self.num_heads = num_heads
+        self.head_dim = embed_dim // num_heads
+        self.q_proj = nn.Linear(query_dim, embed_dim)
+        self.kv_proj = nn.Linear(kv_dim, 2 * embed_dim)
+        self.out_proj = nn.Linear(embed_dim, embed_dim)
+
+    def _heads(self, x: Tensor) -> Tensor:
+        b, n, _ = x.shape
+        return x.view(b, n, self.num_heads, self.head_dim).transpose(1, 2)  # [B, H, n, d]
+
+    def forward(
+        self,
+        query: Tensor,
+        kv: Tensor,
+        *,
+        query_rope: tuple[Tensor, Tensor] | None = None,
+        kv_rope: tuple[Tensor, Tensor] | None = None,
+        key_weight: Tensor | None = None,
+    ) -> Tensor:
+        """query ``[B, Lq, query_dim]``, kv ``[B, L, kv_dim]``; query_rope / kv_rope: the
+        (cos, sin) tables ``[Lq, d/2]`` / ``[L, d/2]`` of `rope_cos_sin` (both or neither);
+        key_weight ``[H, L]``: optional non-negative per-key weights (see
+        `weighted_softmax_attention`). Returns ``[B, Lq, embed_dim]``."""
+        q = self._heads(self.q_proj(query))  # [B, H, Lq, d]
+        k, v = self.kv_proj(kv).chunk(2, dim=-1)
+        k, v = self._heads(k), self._heads(v)  # [B, H, L, d]
+        if (query_rope is None) != (kv_rope is None):
+            raise ValueError("pass both query_rope and kv_rope, or neither")
+        if query_rope is not None:
+            q = rope_rotate(q, *query_rope)
+            k = rope_rotate(k, *kv_rope)
+        if key_weight is None:
+            out = F.scaled_dot_product_attention(q, k, v)
+        else:
+            out = weighted_softmax_attention(q, k, v, key_weight)
+        b, _, lq, _ = out.shape
+        return self.out_proj(out.transpose(1, 2).reshape(b, lq, self.embed_dim))

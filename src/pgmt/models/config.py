@@ -1,0 +1,391 @@
+"""Config dataclasses of the policy modules (one per module, plus the flat `PolicyConfig`).
+
+Every module config carries ``_target_`` (the class it builds) and exactly that class's
+constructor keywords, so ``hydra.utils.instantiate`` or `build_module` turn it into the module.
+`PolicyConfig` is the one a run composes; it derives the module configs so that no default is
+written twice. This file never imports Hydra.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+# Observation layout facts (DESIGN §3); the env owns them, the policy checks them at build time.
+OBS_DIM = 96
+"""width of one proprioception frame o_t (features)"""
+HISTORY_LEN = 10
+"""frames in the proprioception history H_t"""
+REF_DIM = 61
+"""width of one reference frame of C_t^K: q (29), q_dot (29), corrected planar velocity (3)"""
+NUM_REF_FRAMES = 5
+"""K: future reference frames at control-step offsets 2^k - 1 = 0, 1, 3, 7, 15 (0-0.3 s at 50 Hz;
+the env default `EnvConfig.num_future`)"""
+ACTION_DIM = 29
+"""joint-position-target offsets, one per G1 joint"""
+MAP_SIZE = 21
+"""elevation map cells per side (M_t is [21, 21])"""
+MAP_RESOLUTION_M = 0.1
+"""elevation map cell spacing (m); 21 cells span 2 m"""
+
+# Architecture defaults (the paper gives no widths; these follow common G1 tracking practice).
+TOKEN_DIM = 128
+"""width D of every token (s_hist, s_int, reference and terrain tokens)"""
+NUM_HEADS = 4
+"""attention heads in the history attention and the IFM"""
+ROPE_BASE = 10000.0
+"""RoPE frequency base (theta_i = base^(-2i/d_head))"""
+ACTIVATION = "elu"
+"""MLP non-linearity: one of elu, relu, tanh, silu, gelu"""
+ACTOR_HIDDEN = (512, 256, 128)
+CRITIC_HIDDEN = (512, 256, 128)
+STAGE1_GROUPS = ("upper", "lower", "aux")
+STAGE2_GROUPS = ("upper", "lower", "terrain", "aux")
+FIXED_GLIMPSE_LOCATIONS_M = ((0.2, 0.2), (0.2, -0.2), (-0.2, 0.2), (-0.2, -0.2))
+"""`fixed` encoder's crop centres (x forward, y left; m, robot frame): front-left, front-right,
+back-left, back-right. With 5x5 crops at 0.1 m the four crops tile the central 0.8 m x 0.8 m,
+where the feet stand and land during walking."""
+
+TERRAIN_ENCODER_KINDS = ("glimpse", "fixed", "cnn", "none")
+
+
+@dataclass
+class HistoryAttentionConfig:
+    """History cross-attention: query o_t, keys/values H_t -> s_hist."""
+
+    _target_: str = "pgmt.models.history.HistoryAttention"
+    obs_dim: int = OBS_DIM
+    """width of one proprioception frame (features)"""
+    history_len: int = HISTORY_LEN
+    """frames in H_t (oldest first)"""
+    token_dim: int = TOKEN_DIM
+    """width of s_hist"""
+    num_heads: int = NUM_HEADS
+    """attention heads"""
+
+
+@dataclass
+class IntentFusionConfig:
+    """Intent Fusion Module: RoPE cross-attention, query s_hist, keys/values
+    [s_hist; reference tokens; terrain tokens] -> s_int."""
+
+    _target_: str = "pgmt.models.intent.IntentFusion"
+    token_dim: int = TOKEN_DIM
+    """width of s_hist, s_int and every key/value token"""
+    num_heads: int = NUM_HEADS
+    """attention heads"""
+    ref_dim: int = REF_DIM
+    """width of one reference frame (projected to token_dim)"""
+    num_ref_frames: int = NUM_REF_FRAMES
+    """K reference frames at RoPE positions 2^k - 1"""
+    num_terrain_tokens: int = 0
+    """terrain tokens in the keys/values (0 in stage 1)"""
+    rope_base: float = ROPE_BASE
+    """RoPE frequency base"""
+    terrain_gate_init: float = 0.0
+    """initial per-head gate on the terrain tokens' attention weights (0 = stage-1 output)"""
+
+
+@dataclass
+class GlimpseEncoderConfig:
+    """`glimpse` terrain encoder: learned crop locations, bilinear 5x5 crops, token MLP."""
+
+    _target_: str = "pgmt.models.terrain.GlimpseTerrainEncoder"
+    token_dim: int = TOKEN_DIM
+    """width of each terrain token"""
+    num_glimpses: int = 4
+    """N_g: glimpse locations (= tokens)"""
+    obs_token_dim: int = TOKEN_DIM
+    """width of s_hist (selector input)"""
+    ref_dim: int = REF_DIM
+    """width of one reference frame (selector input)"""
+    num_ref_frames: int = NUM_REF_FRAMES
+    """K reference frames (selector input)"""
+    map_size: int = MAP_SIZE
+    """elevation map cells per side"""
+    map_resolution_m: float = MAP_RESOLUTION_M
+    """elevation map cell spacing (m)"""
+    crop_size: int = 5
+    """crop samples per side"""
+    crop_spacing_m: float = 0.1
+    """spacing of crop samples (m)"""
+    max_offset_m: float = 0.8
+    """bound on |x| and |y| of a glimpse centre (m); 0.8 keeps a 5x5 crop at 0.1 m inside the map"""
+    selector_hidden_dims: list[int] = field(default_factory=lambda: [256, 128])
+    """hidden widths of the position selector MLP"""
+    token_hidden_dims: list[int] = field(default_factory=lambda: [64])
+    """hidden widths of the token MLP over [crop, centre]"""
+    activation: str = ACTIVATION
+    """MLP non-linearity"""
+
+
+@dataclass
+class ZeroMapEncoderConfig(GlimpseEncoderConfig):
+    """`none` terrain encoder (NoHeight ablation): the glimpse encoder fed an all-zero map."""
+
+    _target_: str = "pgmt.models.terrain.ZeroMapTerrainEncoder"
+
+
+@dataclass
+class FixedEncoderConfig:
+    """`fixed` terrain encoder: crops at predefined locations, same token MLP as `glimpse`."""
+
+    _target_: str = "pgmt.models.terrain.FixedTerrainEncoder"
+    token_dim: int = TOKEN_DIM
+    """width of each terrain token"""
+    locations_m: list[list[float]] = field(
+        default_factory=lambda: [list(p) for p in FIXED_GLIMPSE_LOCATIONS_M]
+    )
+    """crop centres [(x, y)] in the robot frame (m), x forward, y left"""
+    map_size: int = MAP_SIZE
+    """elevation map cells per side"""
+    map_resolution_m: float = MAP_RESOLUTION_M
+    """elevation map cell spacing (m)"""
+    crop_size: int = 5
+    """crop samples per side"""
+    crop_spacing_m: float = 0.1
+    """spacing of crop samples (m)"""
+    token_hidden_dims: list[int] = field(default_factory=lambda: [64])
+    """hidden widths of the token MLP over [crop, centre]"""
+    activation: str = ACTIVATION
+    """MLP non-linearity"""
+
+
+@dataclass
+class CnnEncoderConfig:
+    """`cnn` terrain encoder: the whole map through a small CNN into a 2x2 token grid."""
+
+    _target_: str = "pgmt.models.terrain.CnnTerrainEncoder"
+    token_dim: int = TOKEN_DIM
+    """width of each terrain token"""
+    map_size: int = MAP_SIZE
+    """elevation map cells per side"""
+    map_resolution_m: float = MAP_RESOLUTION_M
+    """elevation map cell spacing (m)"""
+    channels: list[int] = field(default_factory=lambda: [16, 32])
+    """output channels of the two stride-2 convolutions"""
+    activation: str = ACTIVATION
+    """non-linearity"""
+
+
+@dataclass
+class ActorConfig:
+    """Actor head: MLP([o_t, s_int]) -> action mean, state-independent log-std."""
+
+    _target_: str = "pgmt.models.heads.ActorHead"
+    obs_dim: int = OBS_DIM
+    """width of o_t"""
+    token_dim: int = TOKEN_DIM
+    """width of s_int"""
+    action_dim: int = ACTION_DIM
+    """action width"""
+    hidden_dims: list[int] = field(default_factory=lambda: list(ACTOR_HIDDEN))
+    """MLP hidden widths"""
+    activation: str = ACTIVATION
+    """MLP non-linearity"""
+    init_std: float = 1.0
+    """initial action standard deviation (action units)"""
+
+
+@dataclass
+class CriticConfig:
+    """Critic head: MLP([o_priv, s_int]) -> one value per reward group (split) or one (aggregate)."""
+
+    _target_: str = "pgmt.models.heads.CriticHead"
+    priv_dim: int = 0
+    """width of the privileged observation P (must match the env)"""
+    token_dim: int = TOKEN_DIM
+    """width of s_int"""
+    hidden_dims: list[int] = field(default_factory=lambda: list(CRITIC_HIDDEN))
+    """MLP hidden widths"""
+    activation: str = ACTIVATION
+    """MLP non-linearity"""
+    critic_type: str = "split"
+    """split: one value per group ([.., G]); aggregate: one value ([.., 1])"""
+    reward_groups: list[str] = field(default_factory=lambda: list(STAGE1_GROUPS))
+    """reward group names, in the env's order (split heads follow it)"""
+
+
+@dataclass
+class PolicyConfig:
+    """The whole policy; ``instantiate`` on it returns a `pgmt.models.policy.PGMTPolicy`."""
+
+    _target_: str = "pgmt.models.policy.build_policy"
+    priv_dim: int = 0
+    """width P of ("obs","privileged"); must be set to the env's value (0 is refused)"""
+    obs_dim: int = OBS_DIM
+    """width of o_t"""
+    history_len: int = HISTORY_LEN
+    """frames in H_t"""
+    ref_dim: int = REF_DIM
+    """width of one reference frame"""
+    num_ref_frames: int = NUM_REF_FRAMES
+    """K future reference frames at offsets 2^k - 1 control steps"""
+    action_dim: int = ACTION_DIM
+    """action width"""
+    map_size: int = MAP_SIZE
+    """elevation map cells per side"""
+    map_resolution_m: float = MAP_RESOLUTION_M
+    """elevation map cell spacing (m)"""
+    token_dim: int = TOKEN_DIM
+    """token width D"""
+    num_heads: int = NUM_HEADS
+    """attention heads"""
+    rope_base: float = ROPE_BASE
+    """RoPE frequency base"""
+    activation: str = ACTIVATION
+    """MLP non-linearity"""
+    actor_hidden_dims: list[int] = field(default_factory=lambda: list(ACTOR_HIDDEN))
+    """actor MLP hidden widths"""
+    critic_hidden_dims: list[int] = field(default_factory=lambda: list(CRITIC_HIDDEN))
+    """critic MLP hidden widths"""
+    init_std: float = 1.0
+    """initial action standard deviation"""
+    critic_type: str = "split"
+    """split (one value per reward group) or aggregate (one value)"""
+    reward_groups: list[str] = field(default_factory=lambda: list(STAGE1_GROUPS))
+    """reward group names in the env's order"""
+    perception: bool = False
+    """False: stage 1 (no terrain tokens); True: stage 2 (terrain encoder feeds the IFM)"""
+    terrain_encoder: str = "glimpse"
+    """kind used when perception is on: glimpse, fixed, cnn or none (NoHeight: zero map)"""
+    num_glimpses: int = 4
+    """N_g for glimpse / none"""
+    glimpse_max_offset_m: float = 0.8
+    """bound on |x|, |y| of a glimpse centre (m)"""
+    crop_size: int = 5
+    """crop samples per side"""
+    crop_spacing_m: float = 0.1
+    """crop sample spacing (m)"""
+    selector_hidden_dims: list[int] = field(default_factory=lambda: [256, 128])
+    """position selector MLP hidden widths"""
+    terrain_token_hidden_dims: list[int] = field(default_factory=lambda: [64])
+    """token MLP hidden widths (glimpse, fixed, none)"""
+    fixed_locations_m: list[list[float]] = field(
+        default_factory=lambda: [list(p) for p in FIXED_GLIMPSE_LOCATIONS_M]
+    )
+    """`fixed` crop centres (m, robot frame)"""
+    cnn_channels: list[int] = field(default_factory=lambda: [16, 32])
+    """`cnn` convolution channels"""
+    terrain_gate_init: float = 0.0
+    """initial IFM gate on terrain attention weights; 0 makes injection leave actions unchanged"""
+
+    def validate(self) -> None:
+        """Raise ValueError naming the bad field and the fix."""
+        if self.priv_dim <= 0:
+            raise ValueError(
+                f"PolicyConfig.priv_dim={self.priv_dim}: set it to the width of the env's "
+                '("obs","privileged") observation'
+            )
+        if self.token_dim % self.num_heads or (self.token_dim // self.num_heads) % 2:
+            raise ValueError(
+                f"token_dim={self.token_dim} must split into num_heads={self.num_heads} heads "
+                "of even width (RoPE rotates pairs)"
+            )
+        if self.critic_type not in ("split", "aggregate"):
+            raise ValueError(f"critic_type={self.critic_type!r}: use 'split' or 'aggregate'")
+        if self.terrain_encoder not in TERRAIN_ENCODER_KINDS:
+            raise ValueError(
+                f"terrain_encoder={self.terrain_encoder!r}: use one of {TERRAIN_ENCODER_KINDS}"
+            )
+        if self.num_ref_frames < 1:
+            raise ValueError(f"num_ref_frames={self.num_ref_frames}: need at least 1")
+
+    # Module configs derived from the flat fields (the single source of the defaults).
+    def history_config(self) -> HistoryAttentionConfig:
+        return HistoryAttentionConfig(
+            obs_dim=self.obs_dim,
+            history_len=self.history_len,
+            token_dim=self.token_dim,
+            num_heads=self.num_heads,
+        )
+
+    def terrain_config(
+        self,
+    ) -> GlimpseEncoderConfig | FixedEncoderConfig | CnnEncoderConfig | None:
+        """Config of the terrain encoder, or None in stage 1."""
+        if not self.perception:
+            return None
+        common = dict(
+            token_dim=self.token_dim,
+            map_size=self.map_size,
+            map_resolution_m=self.map_resolution_m,
+            activation=self.activation,
+        )
+        crop = dict(
+            crop_size=self.crop_size,
+            crop_spacing_m=self.crop_spacing_m,
+            token_hidden_dims=list(self.terrain_token_hidden_dims),
+        )
+        if self.terrain_encoder in ("glimpse", "none"):
+            cls = (
+                GlimpseEncoderConfig if self.terrain_encoder == "glimpse" else ZeroMapEncoderConfig
+            )
+            return cls(
+                num_glimpses=self.num_glimpses,
+                obs_token_dim=self.token_dim,
+                ref_dim=self.ref_dim,
+                num_ref_frames=self.num_ref_frames,
+                max_offset_m=self.glimpse_max_offset_m,
+                selector_hidden_dims=list(self.selector_hidden_dims),
+                **common,
+                **crop,
+            )
+        if self.terrain_encoder == "fixed":
+            return FixedEncoderConfig(
+                locations_m=[list(p) for p in self.fixed_locations_m], **common, **crop
+            )
+        return CnnEncoderConfig(channels=list(self.cnn_channels), **common)
+
+    def num_terrain_tokens(self) -> int:
+        """Terrain tokens the encoder emits (0 in stage 1)."""
+        if not self.perception:
+            return 0
+        if self.terrain_encoder in ("glimpse", "none"):
+            return self.num_glimpses
+        if self.terrain_encoder == "fixed":
+            return len(self.fixed_locations_m)
+        return 4  # cnn: 2x2 grid
+
+    def ifm_config(self) -> IntentFusionConfig:
+        return IntentFusionConfig(
+            token_dim=self.token_dim,
+            num_heads=self.num_heads,
+            ref_dim=self.ref_dim,
+            num_ref_frames=self.num_ref_frames,
+            num_terrain_tokens=self.num_terrain_tokens(),
+            rope_base=self.rope_base,
+            terrain_gate_init=self.terrain_gate_init,
+        )
+
+    def actor_config(self) -> ActorConfig:
+        return ActorConfig(
+            obs_dim=self.obs_dim,
+            token_dim=self.token_dim,
+            action_dim=self.action_dim,
+            hidden_dims=list(self.actor_hidden_dims),
+            activation=self.activation,
+            init_std=self.init_std,
+        )
+
+    def critic_config(self) -> CriticConfig:
+        return CriticConfig(
+            priv_dim=self.priv_dim,
+            token_dim=self.token_dim,
+            hidden_dims=list(self.critic_hidden_dims),
+            activation=self.activation,
+            critic_type=self.critic_type,
+            reward_groups=list(self.reward_groups),
+        )
+
+
+def build_module(cfg: Any) -> Any:
+    """Instantiate a module config without Hydra: import ``cfg._target_`` and call it with the
+    remaining fields (a dataclass or a mapping)."""
+    kwargs = dict(asdict(cfg) if hasattr(cfg, "__dataclass_fields__") else cfg)
+    target = kwargs.pop("_target_", None)
+    if not isinstance(target, str) or "." not in target:
+        raise ValueError(f"config has no usable _target_ (got {target!r})")
+    module_name, attr = target.rsplit(".", 1)
+    return getattr(importlib.import_module(module_name), attr)(**kwargs)
