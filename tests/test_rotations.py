@@ -93,3 +93,20 @@ def test_continuity_and_angular_velocity():
 def test_first_two_columns_of_identity():
     six = R.matrix_first_two_columns(_t(np.array([1.0, 0, 0, 0])))
     np.testing.assert_allclose(six.numpy(), [1, 0, 0, 0, 1, 0])
+
+
+def test_yaw_shortcuts_match_quaternion_algebra_and_mujoco():
+    q = _t(_random_quats(12)).reshape(3, 4, 4)
+    v = _t(RNG.normal(size=(3, 4, 3)))
+    yaw = _t(RNG.uniform(-3, 3, size=3))  # one angle per row, broadcast over 4
+    qz = R.quat_from_yaw(yaw)[:, None].expand(3, 4, 4)
+    got_v = R.rotate_about_z(v, torch.cos(yaw), torch.sin(yaw))
+    got_q = R.quat_mul_yaw(torch.cos(yaw / 2), torch.sin(yaw / 2), q)
+    for i in range(3):
+        for j in range(4):
+            ref_v = np.zeros(3)
+            mujoco.mju_rotVecQuat(ref_v, v[i, j].numpy(), qz[i, j].numpy())
+            np.testing.assert_allclose(got_v[i, j].numpy(), ref_v, atol=1e-12)
+            ref_q = np.zeros(4)
+            mujoco.mju_mulQuat(ref_q, qz[i, j].numpy(), q[i, j].numpy())
+            np.testing.assert_allclose(got_q[i, j].numpy(), ref_q, atol=1e-12)

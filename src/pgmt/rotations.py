@@ -177,3 +177,24 @@ def matrix_first_two_columns(q: Tensor) -> Tensor:
     """
     m = quat_to_matrix(q)
     return torch.cat([m[..., :, 0], m[..., :, 1]], dim=-1)
+
+
+def rotate_about_z(v: Tensor, cos_yaw: Tensor, sin_yaw: Tensor) -> Tensor:
+    """Vectors ``v [..., 3]`` rotated about world z by the angle with ``cos_yaw``/``sin_yaw [...]``.
+
+    Element-wise (no quaternion algebra): the cheap form of ``quat_apply(quat_from_yaw(ψ), v)``.
+    """
+    x, y, z = v.unbind(-1)
+    c, s = cos_yaw, sin_yaw
+    while c.dim() < x.dim():  # e.g. one angle [N] for [N, B] vectors
+        c, s = c.unsqueeze(-1), s.unsqueeze(-1)
+    return torch.stack((c * x - s * y, s * x + c * y, z), dim=-1)
+
+
+def quat_mul_yaw(cos_half: Tensor, sin_half: Tensor, q: Tensor) -> Tensor:
+    """``quat_from_yaw(ψ) ⊗ q`` from ``cos(ψ/2)``, ``sin(ψ/2)`` ``[...]`` and ``q [..., 4]``."""
+    w, x, y, z = q.unbind(-1)
+    c, s = cos_half, sin_half
+    while c.dim() < w.dim():  # e.g. one angle [N] for [N, B] quaternions
+        c, s = c.unsqueeze(-1), s.unsqueeze(-1)
+    return torch.stack((c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w), dim=-1)

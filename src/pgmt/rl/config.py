@@ -1,0 +1,91 @@
+"""Configuration of PPO and of the training loop (anchor defaults: BeyondMimic/mjlab G1)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass
+class PPOConfig:
+    """PPO with per-group GAE, clipped surrogate and an adaptive learning rate."""
+
+    gamma: float = 0.99
+    """Discount per control step (dimensionless)."""
+    lmbda: float = 0.95
+    """GAE lambda (dimensionless)."""
+    clip_epsilon: float = 0.2
+    """Ratio clip of the surrogate objective; also the clip of the value update."""
+    clip_value_loss: bool = True
+    """Clip the value prediction to old value +- clip_epsilon and take the pessimistic loss."""
+    entropy_coeff: float = 0.005
+    """Weight of the entropy bonus (per sample, entropy summed over action dims)."""
+    value_loss_coeff: float = 1.0
+    """Weight of each value head's squared-error loss (heads are summed, not averaged)."""
+    group_advantage_weights: dict[str, float] = field(default_factory=dict)
+    """Split critic only: weight of each group's normalised advantage in the sum (default 1.0)."""
+    num_epochs: int = 5
+    """Passes over each collected batch."""
+    num_minibatches: int = 4
+    """Minibatches per epoch (the N*T batch is shuffled and split evenly)."""
+    lr: float = 1e-3
+    """Initial Adam learning rate."""
+    adaptive_lr: bool = True
+    """Adapt the learning rate to hold the approximate KL near desired_kl (rsl_rl schedule)."""
+    desired_kl: float = 0.01
+    """Target KL(old || new) per minibatch (nats) of the adaptive schedule."""
+    lr_factor: float = 1.5
+    """Adaptive schedule: divide lr by this above 2*desired_kl, multiply below desired_kl/2."""
+    lr_min: float = 1e-5
+    """Lower bound of the adaptive learning rate."""
+    lr_max: float = 1e-2
+    """Upper bound of the adaptive learning rate."""
+    max_grad_norm: float = 1.0
+    """Global gradient-norm clip (L2 over all parameters)."""
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.gamma <= 1.0 and 0.0 <= self.lmbda <= 1.0):
+            raise ValueError(
+                f"gamma={self.gamma}, lmbda={self.lmbda}: need 0<gamma<=1, 0<=lmbda<=1"
+            )
+        for name in ("num_epochs", "num_minibatches"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
+        if not (0.0 < self.lr_min <= self.lr <= self.lr_max):
+            raise ValueError(
+                f"need lr_min <= lr <= lr_max, got {self.lr_min}, {self.lr}, {self.lr_max}"
+            )
+        if self.lr_factor <= 1.0:
+            raise ValueError(f"lr_factor={self.lr_factor} must be > 1")
+
+
+@dataclass
+class TrainerConfig:
+    """The iteration loop: collection size, run length, checkpoints and logging."""
+
+    steps_per_env: int = 24
+    """Control steps collected per env per iteration (T); frames_per_batch = N * T."""
+    max_iterations: int = 30000
+    """Stop after this many PPO iterations (counted over resumes)."""
+    seed: int = 0
+    """Base seed; rank r of a distributed run uses seed + r."""
+    stage: str = "stage1"
+    """Training stage name stored in checkpoints (a checkpoint of another stage is refused)."""
+    normalize_observations: bool = True
+    """Normalise observations with running mean/variance (saved in checkpoints)."""
+    normalize_keys: list[str] | None = None
+    """Keys to normalise, dot-joined ("obs.proprio"); None = every float leaf under "obs"."""
+    save_every: int = 500
+    """Save a checkpoint every this many iterations (and at the end and on SIGINT/SIGTERM)."""
+    plot_every: int = 100
+    """Redraw the learning-curve PNG every this many iterations (and at the end)."""
+    wandb: bool = True
+    """Log to Weights & Biases (offline unless WANDB_MODE says otherwise)."""
+    wandb_project: str = "pgmt"
+    """W&B project name."""
+    progress_bar: bool = True
+    """Show a tqdm progress bar (rank 0 only)."""
+
+    def __post_init__(self) -> None:
+        for name in ("steps_per_env", "max_iterations", "save_every", "plot_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}={getattr(self, name)} must be >= 1")

@@ -1,0 +1,145 @@
+"""Observation normalisation with running mean and variance, as TensorDict modules.
+
+Statistics are frozen while a batch is collected and trained on, so the log-probabilities of
+the collected actions stay valid; :meth:`ObservationNormalizer.update` merges a batch's moments
+afterwards (all-reduced over ranks when ``torch.distributed`` is initialised).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+import torch.distributed as dist
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey
+from torch import nn
+
+
+def _key_name(key: NestedKey) -> str:
+    return ".".join(key) if isinstance(key, tuple) else str(key)
+
+
+class ObservationNormalizer(nn.Module):
+    """Per-element running mean/variance of selected observation keys.
+
+    Args:
+        feature_shapes: ``{key: shape}`` with the per-sample shape of each observation
+            (batch dims excluded), e.g. ``{("obs", "proprio"): (96,)}``.
+        eps: added to the standard deviation, ``(x - mean) / (std + eps)`` (rsl_rl's
+            convention: a feature that never varied is not blown up when it starts to).
+    """
+
+    def __init__(
+        self,
+        feature_shapes: dict[NestedKey, Sequence[int]],
+        eps: float = 1e-2,
+    ) -> None:
+        super().__init__()
+        if not feature_shapes:
+            raise ValueError("ObservationNormalizer needs at least one key in feature_shapes")
+        self.keys: list[NestedKey] = list(feature_shapes)
+        self.eps = eps
+        self._names = {key: _key_name(key).replace(".", "__") for key in self.keys}
+        for key, shape in feature_shapes.items():
+            name = self._names[key]
+            self.register_buffer(f"{name}__mean", torch.zeros(tuple(shape), dtype=torch.float64))
+            self.register_buffer(f"{name}__var", torch.ones(tuple(shape), dtype=torch.float64))
+            self.register_buffer(f"{name}__count", torch.zeros((), dtype=torch.float64))
+
+    def _stats(self, key: NestedKey) -> tuple[torch.Tensor, torch.Tensor]:
+        name = self._names[key]
+        return getattr(self, f"{name}__mean"), getattr(self, f"{name}__var")
+
+    def count(self, key: NestedKey) -> float:
+        """Number of samples merged into the statistics of ``key``."""
+        return getattr(self, f"{self._names[key]}__count").item()
+
+    def load_matching(self, state: dict[str, torch.Tensor]) -> list[str]:
+        """Load the statistics of the keys ``state`` shares with this normaliser (same shapes).
+
+        For a new stage that adds observations: shared keys keep their statistics, new keys
+        start fresh. Returns the buffer names loaded.
+        """
+        own = self.state_dict()
+        loaded = [k for k, v in state.items() if k in own and own[k].shape == v.shape]
+        self.load_state_dict({**own, **{k: state[k] for k in loaded}})
+        return loaded
+
+    def normalize(self, td: TensorDictBase) -> TensorDictBase:
+        """A shallow copy of ``td`` with the selected keys normalised (input left untouched)."""
+        out = td.copy()
+        for key in self.keys:
+            x = td.get(key)
+            mean, var = self._stats(key)
+            out.set(key, (x - mean.to(x.dtype)) / (var.sqrt().to(x.dtype) + self.eps))
+        return out
+
+    @torch.no_grad()
+    def update(self, td: TensorDictBase) -> None:
+        """Merge the moments of every sample in ``td`` (all batch dims) into the statistics.
+
+        Samples with a non-finite entry in any selected key are skipped (native auto-reset
+        writes NaN observations). Collective under ``torch.distributed``: every rank must call it.
+        """
+        batch_ndim = td.batch_dims
+        valid = None
+        for key in self.keys:
+            x = td.get(key)
+            ok = torch.isfinite(x).reshape(*x.shape[:batch_ndim], -1).all(-1)
+            valid = ok if valid is None else valid & ok
+        valid = valid.reshape(-1)
+        parts = [valid.sum().to(torch.float64).reshape(1)]
+        for key in self.keys:
+            x = td.get(key)
+            x = x.reshape(-1, *x.shape[batch_ndim:])[valid].to(torch.float64)
+            parts += [x.sum(0).reshape(-1), (x * x).sum(0).reshape(-1)]
+        moments = torch.cat(parts)
+        if dist.is_available() and dist.is_initialized():
+            dist.all_reduce(moments)
+        n_b = moments[0]
+        if n_b == 0:
+            return
+        offset = 1
+        for key in self.keys:
+            mean, var = self._stats(key)
+            count = getattr(self, f"{self._names[key]}__count")
+            n_a = count.clone()
+            total = n_a + n_b
+            size = mean.numel()
+            s1 = moments[offset : offset + size].reshape(mean.shape)
+            s2 = moments[offset + size : offset + 2 * size].reshape(mean.shape)
+            offset += 2 * size
+            mean_b = s1 / n_b
+            var_b = (s2 / n_b - mean_b * mean_b).clamp_min(0.0)
+            delta = mean_b - mean
+            new_mean = mean + delta * (n_b / total)
+            m2 = var * n_a + var_b * n_b + delta * delta * (n_a * n_b / total)
+            mean.copy_(new_mean)
+            var.copy_(m2 / total if n_a > 0 else var_b)
+            count.copy_(total)
+
+
+class NormalizedModule(TensorDictModuleBase):
+    """Runs ``module`` on normalised observations; writes only ``module``'s outputs back.
+
+    The input tensordict keeps its raw observations (the collector stores those). Use it for
+    the collector's policy and for evaluation/deployment; the PPO update normalises the batch
+    once and calls the bare modules.
+    """
+
+    def __init__(self, normalizer: ObservationNormalizer | None, module: TensorDictModuleBase):
+        super().__init__()
+        self.normalizer = normalizer
+        self.module = module
+        self.in_keys = list(module.in_keys)
+        self.out_keys = list(module.out_keys)
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        if self.normalizer is None:
+            return self.module(td)
+        out = self.module(self.normalizer.normalize(td))
+        for key in self.out_keys:
+            td.set(key, out.get(key))
+        return td

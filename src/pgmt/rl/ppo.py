@@ -1,0 +1,260 @@
+"""The PPO update: per-group advantages, TorchRL ClipPPOLoss, adaptive learning rate.
+
+The critic's ``"state_value"`` is ``[.., G]`` (split: one head per reward group) or ``[.., 1]``
+(aggregate: one value of the summed reward). The loss is built with ``functional=False`` so an
+encoder shared by actor and critic stays one set of parameters (its gradient is the sum of the
+policy and value gradients) and distributed gradient averaging sees plain parameters.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Sequence
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.objectives import ClipPPOLoss
+
+from pgmt.rl.config import PPOConfig
+from pgmt.rl.distributed import all_reduce_gradients, all_reduce_mean
+from pgmt.rl.gae import bootstrap_next_value, grouped_gae, normalize_and_combine
+
+VALUE_KEY = "state_value"
+
+
+def _finite_rows(td: TensorDictBase, keys: Sequence, batch_dims: int) -> torch.Tensor:
+    """[*batch] bool: every float entry of ``keys`` is finite for that sample."""
+    valid = torch.ones(td.batch_size, dtype=torch.bool, device=td.device)
+    for key in keys:
+        x = td.get(key, None)
+        if x is None or not x.is_floating_point():
+            continue
+        valid &= torch.isfinite(x).reshape(*x.shape[:batch_dims], -1).all(-1)
+    return valid
+
+
+@torch.no_grad()
+def _values(critic: TensorDictModuleBase, td: TensorDictBase, chunk: int) -> torch.Tensor:
+    """Critic output ``[M, V]`` over a flat ``[M]`` tensordict, evaluated in chunks."""
+    inputs = td.select(*critic.in_keys)
+    outs = [
+        critic(inputs[i : i + chunk].copy()).get(VALUE_KEY) for i in range(0, td.numel(), chunk)
+    ]
+    return torch.cat(outs, 0)
+
+
+class PPOUpdate:
+    """Owns the loss module, the optimiser and the adaptive learning rate.
+
+    Args:
+        actor: probabilistic actor (``get_dist``; the collector stored its action log-prob).
+        critic: TensorDict module writing ``"state_value"`` ``[.., V]``.
+        cfg: PPO hyper-parameters.
+        reward_groups: names of the G reward groups (the env's ``reward_groups``).
+        num_value_heads: V, the critic's output width: G (split) or 1 (aggregate).
+        generator: CPU generator that shuffles minibatches (seed it for reproducible runs).
+        critic_head: optional critic part after an encoder shared with the actor, reading the
+            encoder outputs the actor writes (e.g. ``("latent", "s_int")``). The loss then
+            runs the encoder once per minibatch (inside the actor's call; the head reads its
+            fresh, differentiable outputs) instead of twice; same gradients. ``critic`` (the
+            full critic) still computes the values for GAE.
+    """
+
+    def __init__(
+        self,
+        actor: TensorDictModuleBase,
+        critic: TensorDictModuleBase,
+        cfg: PPOConfig,
+        reward_groups: Sequence[str],
+        num_value_heads: int,
+        generator: torch.Generator | None = None,
+        critic_head: TensorDictModuleBase | None = None,
+    ) -> None:
+        groups = tuple(reward_groups)
+        if num_value_heads not in (1, len(groups)):
+            raise ValueError(
+                f"critic has {num_value_heads} value heads but the env has {len(groups)} reward "
+                f"groups {groups}: use {len(groups)} heads (split) or 1 (aggregate)"
+            )
+        unknown = set(cfg.group_advantage_weights) - set(groups)
+        if unknown:
+            raise ValueError(
+                f"group_advantage_weights names {sorted(unknown)}, not in reward groups {groups}"
+            )
+        self.cfg = cfg
+        self.reward_groups = groups
+        self.split = num_value_heads == len(groups)
+        if not self.split and cfg.group_advantage_weights:
+            raise ValueError(
+                "group_advantage_weights needs the split critic (one value head per group); "
+                "the aggregate critic has one advantage of the summed reward"
+            )
+        self.group_weights = torch.tensor(
+            [float(cfg.group_advantage_weights.get(g, 1.0)) for g in groups]
+        )
+        self.actor = actor
+        self.critic = critic
+        loss_critic = critic if critic_head is None else critic_head
+        # inputs the loss may take from the batch; actor outputs (encoder latents) it may not,
+        # so a critic head reads them fresh from the actor's forward, never stale copies
+        produced = set(actor.out_keys)
+        self._loss_in_keys = list(
+            dict.fromkeys([*actor.in_keys, *(k for k in loss_critic.in_keys if k not in produced)])
+        )
+        # l2 per head, summed over heads: TorchRL averages the [B, V] loss over all elements,
+        # so critic_coeff = coeff * V makes every head's loss a full single-critic loss.
+        self.loss = ClipPPOLoss(
+            actor,
+            loss_critic,
+            clip_epsilon=cfg.clip_epsilon,
+            entropy_bonus=cfg.entropy_coeff > 0,
+            entropy_coeff=cfg.entropy_coeff,
+            critic_coeff=cfg.value_loss_coeff * num_value_heads,
+            loss_critic_type="l2",
+            clip_value=cfg.clip_value_loss,
+            normalize_advantage=False,
+            functional=False,
+        )
+        self.loss.set_keys(value=VALUE_KEY)
+        self.params = [p for p in self.loss.parameters() if p.requires_grad]
+        self.optimizer = torch.optim.Adam(self.params, lr=cfg.lr)
+        self.lr = cfg.lr
+        self.generator = generator if generator is not None else torch.Generator()
+        self._warned_stale = False
+
+    @property
+    def log_prob_key(self):
+        """Key of the behaviour log-probability the collector must store."""
+        return self.loss.tensor_keys.sample_log_prob
+
+    def compute_advantage(self, batch: TensorDictBase) -> dict[str, float]:
+        """Write ``"state_value"``, ``"advantage"`` ``[N, T, 1]`` and ``"value_target"``.
+
+        ``batch`` is the normalised ``[N, T]`` rollout (root and ``"next"`` observations).
+        Returns the explained variance of the values w.r.t. the targets (mean over heads).
+        """
+        if batch.batch_dims != 2:
+            raise ValueError(f"batch must be [N, T], got batch_size {tuple(batch.batch_size)}")
+        n, t = batch.batch_size
+        chunk = max(1, (n * t) // self.cfg.num_minibatches)
+        reward = batch.get(("next", "reward"))
+        if reward.shape[-1] != len(self.reward_groups) or reward.dim() != 3:
+            raise ValueError(
+                f"('next','reward') has shape {tuple(reward.shape)}; expected [N, T, G] with "
+                f"G = {len(self.reward_groups)} groups {self.reward_groups}"
+            )
+        next_td = batch.get("next")
+        in_keys = self.critic.in_keys
+        next_valid = _finite_rows(next_td, in_keys, 2)  # [N, T]
+        next_in = next_td.select(*in_keys).apply(
+            lambda x: torch.nan_to_num(x, nan=0.0) if x.is_floating_point() else x
+        )
+        value = _values(self.critic, batch.reshape(-1), chunk).reshape(n, t, -1)
+        next_value = _values(self.critic, next_in.reshape(-1), chunk).reshape(n, t, -1)
+        next_value = bootstrap_next_value(next_value, value, next_valid)
+        if not self.split:
+            reward = reward.sum(-1, keepdim=True)  # [N, T, 1] aggregate return
+        advantage, value_target = grouped_gae(
+            reward,
+            value,
+            next_value,
+            batch.get(("next", "terminated")),
+            batch.get(("next", "done")),
+            self.cfg.gamma,
+            self.cfg.lmbda,
+        )
+        weights = self.group_weights.to(advantage.device) if self.split else None
+        batch.set(VALUE_KEY, value)
+        batch.set("advantage", normalize_and_combine(advantage, weights))
+        batch.set("value_target", value_target)
+        flat_target = value_target.reshape(-1, value.shape[-1])
+        resid = (flat_target - value.reshape(-1, value.shape[-1])).var(0, correction=0)
+        ev = 1.0 - resid / flat_target.var(0, correction=0).clamp_min(1e-8)
+        return {"ppo/explained_variance": ev.mean().item()}
+
+    def _adapt_lr(self, kl: float) -> None:
+        cfg = self.cfg
+        if kl > 2.0 * cfg.desired_kl:
+            self.lr = max(cfg.lr_min, self.lr / cfg.lr_factor)
+        elif 0.0 < kl < 0.5 * cfg.desired_kl:
+            self.lr = min(cfg.lr_max, self.lr * cfg.lr_factor)
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.lr
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        """Epochs x minibatches of clipped PPO on ``batch`` (after :meth:`compute_advantage`).
+
+        Gradients and the KL that drives the learning rate are averaged over ranks.
+        """
+        keys = [*self._loss_in_keys, VALUE_KEY, "advantage", "value_target"]
+        keys += [self.loss.tensor_keys.action, self.log_prob_key]
+        flat = batch.select(*dict.fromkeys(keys)).reshape(-1)
+        m = flat.numel()
+        size = m // self.cfg.num_minibatches
+        if size < 1:
+            raise ValueError(
+                f"batch of {m} samples cannot fill {self.cfg.num_minibatches} minibatches"
+            )
+        names = ("clip_fraction", "entropy", "loss_objective", "loss_critic")
+        sums = torch.zeros(len(names) + 2, device=flat.device)  # ..., grad_norm, approx_kl
+        count = 0
+        ratio_error = 0.0
+        for _ in range(self.cfg.num_epochs):
+            perm = torch.randperm(m, generator=self.generator).to(flat.device)
+            for i in range(self.cfg.num_minibatches):
+                out = self.loss(flat[perm[i * size : (i + 1) * size]])
+                # k3 estimator of KL(old || new): mean(r - 1 - log r) = mean_ratio - 1 + kl_approx
+                kl = all_reduce_mean((out["mean_ratio"] - 1.0 + out["kl_approx"]).detach())
+                kl_value = kl.item()
+                if count == 0:  # no step taken yet: the ratio is 1 unless the data are stale
+                    ratio_error = abs(out["mean_ratio"].item() - 1.0)
+                if self.cfg.adaptive_lr and math.isfinite(kl_value):
+                    self._adapt_lr(kl_value)
+                total = out["loss_objective"] + out["loss_critic"]
+                if "loss_entropy" in out.keys():
+                    total = total + out["loss_entropy"]
+                self.optimizer.zero_grad(set_to_none=True)
+                total.backward()
+                all_reduce_gradients(self.params)
+                grad_norm = torch.nn.utils.clip_grad_norm_(self.params, self.cfg.max_grad_norm)
+                self.optimizer.step()
+                step = [out.get(k, torch.zeros((), device=flat.device)).detach() for k in names]
+                sums += torch.stack([*step, grad_norm.detach(), kl.reshape(())])
+                count += 1
+        mean = (sums / count).tolist()
+        metrics = {
+            "ppo/clip_fraction": mean[0],
+            "ppo/entropy": mean[1],
+            "ppo/surrogate_loss": mean[2],
+            "ppo/value_loss": mean[3],
+            "ppo/grad_norm": mean[4],
+            "ppo/approx_kl": mean[5],
+            "ppo/lr": self.lr,
+            "ppo/initial_ratio_error": ratio_error,
+        }
+        if ratio_error > 1e-3 and not self._warned_stale:
+            self._warned_stale = True
+            warnings.warn(
+                f"first minibatch importance ratio is off by {ratio_error:.2e} before any "
+                "update: the collector acted with other weights or observations than the update "
+                "sees (stale policy copy, or normaliser changed during collection)",
+                stacklevel=2,
+            )
+        return metrics
+
+    def state_dict(self) -> dict:
+        """Optimiser state, learning rate and shuffling generator (model weights excluded)."""
+        return {
+            "optimizer": self.optimizer.state_dict(),
+            "lr": self.lr,
+            "generator": self.generator.get_state(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.lr = float(state["lr"])
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.lr
+        self.generator.set_state(state["generator"])

@@ -1,0 +1,72 @@
+"""Running observation statistics: merged batches equal the statistics of all samples."""
+
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+
+from pgmt.rl.normalizer import NormalizedModule, ObservationNormalizer
+
+
+def _td(x: torch.Tensor, y: torch.Tensor) -> TensorDict:
+    return TensorDict({"obs": {"a": x, "b": y}}, batch_size=x.shape[:2])
+
+
+def test_merged_batches_match_float64_moments():
+    g = torch.Generator().manual_seed(0)
+    norm = ObservationNormalizer({("obs", "a"): (3,), ("obs", "b"): (2, 2)})
+    xs, ys = [], []
+    for k in range(3):
+        x = torch.randn(4, 5, 3, generator=g) * (k + 1) + 3.0
+        y = torch.randn(4, 5, 2, 2, generator=g) - 2.0
+        norm.update(_td(x, y))
+        xs.append(x.reshape(-1, 3))
+        ys.append(y.reshape(-1, 2, 2))
+    x_all = torch.cat(xs).double()
+    y_all = torch.cat(ys).double()
+    assert norm.count(("obs", "a")) == 60
+    torch.testing.assert_close(norm.obs__a__mean, x_all.mean(0))
+    torch.testing.assert_close(norm.obs__a__var, x_all.var(0, correction=0))
+    torch.testing.assert_close(norm.obs__b__var, y_all.var(0, correction=0))
+    out = norm.normalize(_td(xs[0].reshape(4, 5, 3), ys[0].reshape(4, 5, 2, 2)))
+    expected = (xs[0].double() - x_all.mean(0)) / (x_all.var(0, correction=0).sqrt() + 1e-2)
+    torch.testing.assert_close(out["obs", "a"].reshape(-1, 3), expected.float())
+
+
+def test_update_skips_non_finite_samples_and_normalize_keeps_input():
+    norm = ObservationNormalizer({("obs", "a"): (1,), ("obs", "b"): (1,)})
+    x = torch.tensor([[[1.0], [float("nan")], [3.0]]])  # [1, 3, 1]
+    y = torch.tensor([[[0.0], [5.0], [2.0]]])
+    td = _td(x, y)
+    norm.update(td)
+    assert (
+        norm.count(("obs", "b")) == 2
+    )  # the NaN sample (native auto-reset) is dropped in every key
+    torch.testing.assert_close(norm.obs__a__mean, torch.tensor([2.0], dtype=torch.float64))
+    torch.testing.assert_close(norm.obs__b__mean, torch.tensor([1.0], dtype=torch.float64))
+    out = norm.normalize(td)
+    assert out is not td and torch.equal(td["obs", "b"], y)  # raw observations untouched
+    state = norm.state_dict()
+    fresh = ObservationNormalizer({("obs", "a"): (1,), ("obs", "b"): (1,)})
+    fresh.load_state_dict(state)
+    torch.testing.assert_close(fresh.normalize(td)["obs", "b"], out["obs", "b"])
+
+
+def test_normalized_module_feeds_normalised_inputs_and_writes_only_outputs():
+    norm = ObservationNormalizer({("obs", "a"): (1,)})
+    norm.update(TensorDict({"obs": {"a": torch.tensor([[1.0], [3.0]])}}, batch_size=[2]))
+    identity = TensorDictModule(lambda x: x * 1.0, in_keys=[("obs", "a")], out_keys=["seen"])
+    td = TensorDict({"obs": {"a": torch.tensor([[1.0], [3.0]])}}, batch_size=[2])
+    NormalizedModule(norm, identity)(td)
+    # mean 2, std 1: (x - 2) / (1 + 0.01)
+    torch.testing.assert_close(td["seen"], torch.tensor([[-1.0], [1.0]]) / 1.01)
+    torch.testing.assert_close(td["obs", "a"], torch.tensor([[1.0], [3.0]]))
+
+
+def test_load_matching_keeps_shared_keys_and_starts_new_ones_fresh():
+    old = ObservationNormalizer({("obs", "a"): (2,)})
+    old.update(TensorDict({"obs": {"a": torch.randn(8, 2) + 5.0}}, batch_size=[8]))
+    new = ObservationNormalizer({("obs", "a"): (2,), ("obs", "c"): (3,)})
+    loaded = new.load_matching(old.state_dict())
+    assert sorted(loaded) == ["obs__a__count", "obs__a__mean", "obs__a__var"]
+    torch.testing.assert_close(new.obs__a__mean, old.obs__a__mean)
+    assert new.count(("obs", "a")) == 8 and new.count(("obs", "c")) == 0

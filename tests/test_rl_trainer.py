@@ -1,0 +1,269 @@
+"""Trainer loop: resume equals an uninterrupted run, checkpoints, metrics, signals, run info."""
+
+import json
+import os
+import signal
+
+import pytest
+import torch
+import yaml
+
+from pgmt.rl.checkpoint import load_checkpoint
+from pgmt.rl.config import PPOConfig, TrainerConfig
+from pgmt.rl.logger import FIXED_METRICS, read_metrics
+from pgmt.rl.rundir import write_run_info
+from pgmt.rl.toy import ToyReachEnv, make_toy_actor_critic
+from pgmt.rl.trainer import Trainer, checkpoint_path, latest_checkpoint
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def _trainer(run_dir, hidden: int = 32, stage: str = "stage1", **cfg) -> Trainer:
+    torch.manual_seed(0)
+    env = ToyReachEnv(16, seed=0)
+    actor, critic = make_toy_actor_critic(env, hidden=hidden)
+    options = dict(seed=0, max_iterations=10, save_every=2, steps_per_env=8, stage=stage)
+    options.update(wandb=False, progress_bar=False, plot_every=2)
+    options.update(cfg)
+    return Trainer(env, actor, critic, PPOConfig(), TrainerConfig(**options), run_dir, {"k": 1})
+
+
+def test_resume_gives_the_same_next_update(tmp_path):
+    straight = _trainer(tmp_path / "straight")
+    straight.train(3)  # checkpoints at 2, final at 3
+    expected = {k: v.clone() for k, v in straight.model.state_dict().items()}
+
+    first = _trainer(tmp_path / "resumed")
+    first.train(2)
+    after_two = {k: v.clone() for k, v in first.model.state_dict().items()}
+    resumed = _trainer(tmp_path / "resumed")
+    resumed.resume(latest_checkpoint(tmp_path / "resumed"))
+    assert resumed.iteration == 2
+    resumed.train(1)
+    got = resumed.model.state_dict()
+    for key, value in expected.items():
+        torch.testing.assert_close(got[key], value, rtol=1e-6, atol=1e-7)
+    assert any(not torch.equal(after_two[k], got[k]) for k in got)  # iteration 3 did update
+    torch.testing.assert_close(
+        resumed.normalizer.obs__proprio__var, straight.normalizer.obs__proprio__var
+    )
+    assert resumed.ppo.lr == pytest.approx(straight.ppo.lr)
+    records = read_metrics(tmp_path / "resumed" / "metrics.jsonl")
+    assert [r["iteration"] for r in records] == [1, 2, 3]
+    assert records[-1]["env_steps"] == 3 * 16 * 8
+
+
+def test_metrics_have_fixed_names_and_curve_is_drawn(tmp_path):
+    trainer = _trainer(tmp_path)
+    assert trainer.train(5) == "done"
+    records = read_metrics(tmp_path / "metrics.jsonl")
+    assert [r["iteration"] for r in records] == [1, 2, 3, 4, 5]
+    for record in records:
+        assert set(FIXED_METRICS) <= set(record)
+        assert {"episode/return/track", "episode/return/effort", "episode/reach_rate"} <= set(
+            record
+        )
+        assert record["stage"] == "stage1"
+        assert record["perf/peak_gpu_mem_gib"] == 0.0
+        assert record["perf/env_steps_per_s"] > 0
+        assert 1e-5 <= record["ppo/lr"] <= 1e-2
+    # 32-step episodes (or shorter on leaving the box), 8 steps per iteration
+    assert 8 < records[3]["episode/length_mean"] <= 32.0
+    assert 0.5 < records[3]["episode/timeout_rate"] <= 1.0
+    assert (tmp_path / "learning_curve.png").stat().st_size > 1000
+
+
+def test_checkpoint_holds_the_training_state(tmp_path):
+    trainer = _trainer(tmp_path)
+    trainer.train(2)
+    state = load_checkpoint(checkpoint_path(tmp_path, 2))
+    for key in ("model", "normalizer", "ppo", "architecture", "config", "ranks", "wandb_id"):
+        assert key in state
+    assert state["stage"] == "stage1" and state["iteration"] == 2
+    assert state["env_steps"] == 2 * 16 * 8
+    assert {"optimizer", "lr", "generator"} <= set(state["ppo"])
+    assert state["normalizer"]["obs__proprio__count"] == 2 * 16 * 8
+    rank = state["ranks"][0]
+    assert {"rng", "env", "episodes"} <= set(rank)
+    assert {"pos", "target", "step_count", "rng"} <= set(rank["env"])  # env.state_dict()
+    assert state["config"] == {"k": 1}
+
+
+def test_resume_refuses_other_stage_and_architecture(tmp_path):
+    _trainer(tmp_path).train(2)
+    path = checkpoint_path(tmp_path, 2)
+    with pytest.raises(ValueError, match="stage 'stage1'.*stage 'stage2'"):
+        _trainer(tmp_path / "b", stage="stage2").resume(path)
+    with pytest.raises(ValueError, match="different architecture.*vs model"):
+        _trainer(tmp_path / "c", hidden=16).resume(path)
+
+
+def test_sigterm_finishes_the_iteration_saves_and_returns(tmp_path):
+    trainer = _trainer(tmp_path, save_every=100)
+    inner = trainer.iterate
+
+    def iterate_then_signal():
+        record = inner()
+        if trainer.iteration == 2:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return record
+
+    trainer.iterate = iterate_then_signal
+    before = signal.getsignal(signal.SIGTERM)
+    assert trainer.train(10) == "interrupted"
+    assert trainer.iteration == 2
+    assert checkpoint_path(tmp_path, 2).is_file()
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_run_info_with_and_without_git(tmp_path):
+    run = write_run_info(
+        tmp_path / "run", {"ppo": {"lr": 1e-3, "groups": ("a", "b")}}, seed=7, world_size=2
+    )
+    assert yaml.safe_load((run / "config.yaml").read_text()) == {
+        "ppo": {"lr": 1e-3, "groups": ["a", "b"]}
+    }
+    seeds = json.loads((run / "seeds.json").read_text())
+    assert seeds["rank_seeds"] == [7, 8]
+    git = json.loads((run / "git.json").read_text())
+    assert set(git) == {"commit", "dirty", "status", "error"}
+    assert (run / "git.diff").exists()
+    no_git = write_run_info(tmp_path / "run2", {}, seed=0, repo_dir=tmp_path)  # not a repository
+    info = json.loads((no_git / "git.json").read_text())
+    assert info["commit"] is None and info["error"]
+
+
+@pytest.mark.slow
+def test_wandb_runs_offline_in_the_run_folder(tmp_path, monkeypatch):
+    monkeypatch.delenv("WANDB_MODE", raising=False)
+    trainer = _trainer(tmp_path, wandb=True)
+    trainer.train(1)
+    runs = list((tmp_path / "wandb").glob("offline-run-*"))
+    assert len(runs) == 1
+    state = load_checkpoint(checkpoint_path(tmp_path, 1))
+    assert state["wandb_id"] and state["wandb_id"] in runs[0].name
+
+
+def test_episode_tracker_hand_computed():
+    from tensordict import TensorDict
+
+    from pgmt.rl.episodes import EpisodeTracker
+
+    tracker = EpisodeTracker(2, ("a", "b"), torch.device("cpu"))
+
+    def batch(reward, terminated, truncated):
+        term = torch.tensor(terminated).unsqueeze(-1)
+        trunc = torch.tensor(truncated).unsqueeze(-1)
+        nxt = {"reward": torch.tensor(reward), "terminated": term, "truncated": trunc}
+        nxt["done"] = term | trunc
+        return TensorDict({"next": nxt}, batch_size=[2, 2])
+
+    # env 0: rewards (1, 10), (2, 20) then terminates at step 2 -> length 2, return (3, 30)
+    # env 1: runs on
+    stats = batch(
+        [[[1.0, 10.0], [2.0, 20.0]], [[1.0, 1.0], [1.0, 1.0]]],
+        [[False, True], [False, False]],
+        [[False, False], [False, False]],
+    )
+    assert tracker.consume(stats) == {
+        "episode/length_mean": 2.0,
+        "episode/timeout_rate": 0.0,
+        "episode/return/a": 3.0,
+        "episode/return/b": 30.0,
+    }
+    # env 1 is truncated at its 3rd step overall -> length 3, return (3, 3);
+    # env 0's new episode is truncated after 2 steps with return (0, 2)
+    stats = tracker.consume(
+        batch(
+            [[[0.0, 1.0], [0.0, 1.0]], [[1.0, 1.0], [5.0, 5.0]]],
+            [[False, False], [False, False]],
+            [[False, True], [True, False]],
+        )
+    )
+    assert stats == {
+        "episode/length_mean": 2.5,
+        "episode/timeout_rate": 1.0,
+        "episode/return/a": 1.5,
+        "episode/return/b": 2.5,
+    }
+    empty = tracker.consume(
+        batch(torch.zeros(2, 2, 2).tolist(), [[False] * 2] * 2, [[False] * 2] * 2)
+    )
+    assert set(empty.values()) == {None}
+
+
+def test_warm_start_takes_weights_and_shared_normaliser_stats_only(tmp_path):
+    first = _trainer(tmp_path / "s1")
+    first.train(2)
+    second = _trainer(tmp_path / "s2", stage="stage2")
+    seen = {}
+
+    def load_model(model, state):
+        seen["keys"] = set(state)
+        model.load_state_dict(state)
+
+    second.warm_start(checkpoint_path(tmp_path / "s1", 2), load_model)
+    assert seen["keys"] == set(first.model.state_dict())
+    for key, value in first.model.state_dict().items():
+        torch.testing.assert_close(second.model.state_dict()[key], value)
+    torch.testing.assert_close(
+        second.normalizer.obs__proprio__mean, first.normalizer.obs__proprio__mean
+    )
+    assert second.iteration == 0 and second.ppo.lr == PPOConfig().lr
+    second.train(1)
+    assert load_checkpoint(checkpoint_path(tmp_path / "s2", 1))["stage"] == "stage2"
+
+
+def test_model_argument_must_own_actor_and_critic_parameters(tmp_path):
+    env = ToyReachEnv(4)
+    actor, critic = make_toy_actor_critic(env, hidden=8)
+    cfg = TrainerConfig(wandb=False, progress_bar=False)
+    owner = torch.nn.ModuleList([actor, critic])
+    trainer = Trainer(env, actor, critic, PPOConfig(), cfg, tmp_path, model=owner)
+    assert set(trainer.model.state_dict()) == set(owner.state_dict())
+    with pytest.raises(ValueError, match="does not own"):
+        Trainer(env, actor, critic, PPOConfig(), cfg, tmp_path, model=torch.nn.ModuleList([actor]))
+
+
+def test_toy_env_follows_the_env_contract():
+    from torchrl.envs.utils import check_env_specs
+
+    env = ToyReachEnv(4, seed=1)
+    check_env_specs(env)
+    td = env.rollout(40, break_when_any_done=False)  # random actions; every env hits the horizon
+    done = td["next", "done"].squeeze(-1)
+    assert done.any() and td["next", "reward"].shape == (4, 40, 2)
+    # native auto-reset: the final observation of a done step is NaN, the new one is at t+1
+    assert torch.isnan(td["next", "obs", "proprio"][done]).all()
+    assert torch.isfinite(td["obs", "proprio"]).all()
+
+
+def test_training_with_a_critic_head_matches_the_full_critic(tmp_path):
+    runs = []
+    for use_head in (False, True):
+        torch.manual_seed(0)
+        env = ToyReachEnv(16, seed=0)
+        actor, critic = make_toy_actor_critic(env, hidden=32)
+        cfg = TrainerConfig(seed=0, steps_per_env=8, wandb=False, progress_bar=False)
+        head = critic.module[1] if use_head else None
+        trainer = Trainer(env, actor, critic, PPOConfig(), cfg, tmp_path / str(use_head),
+                          critic_head=head)  # fmt: skip
+        for _ in range(2):
+            trainer.iterate()
+        runs.append(trainer.model.state_dict())
+    for key, value in runs[0].items():
+        torch.testing.assert_close(runs[1][key], value, rtol=1e-5, atol=1e-6)
+
+
+def test_toy_command_trains_and_reports(tmp_path, capsys):
+    from pgmt.rl.toy import main
+
+    main(["--num-envs", "8", "--iterations", "2", "--run-dir", str(tmp_path), "--hidden", "8"])
+    assert "s/iteration" in capsys.readouterr().out
+    assert len(read_metrics(tmp_path / "metrics.jsonl")) == 2
