@@ -1,0 +1,198 @@
+"""Per-env terrain curriculum: family, level and tile of each env, on the device.
+
+Each env keeps a family (drawn by the configured proportions) and a level; it lives on a tile
+of that family in the tile row of its level. ``update`` promotes envs that completed their
+episode and demotes envs that failed tracking. The behaviour-terrain compatibility rule maps a
+motion tag to the highest allowed level per family (a family left out is never used for that
+tag); ``make_compatible`` moves envs whose (family, level) the rule excludes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from pgmt.terrain.config import FAMILIES, CurriculumConfig
+from pgmt.terrain.generator import Terrain
+
+
+class TerrainCurriculum:
+    """Terrain family/level/tile per env (``family [N]``, ``level [N]``, ``col [N]`` long)."""
+
+    def __init__(
+        self,
+        terrain: Terrain,
+        cfg: CurriculumConfig,
+        num_envs: int,
+        device: torch.device | str = "cpu",
+        seed: int = 0,
+    ) -> None:
+        if num_envs < 1:
+            raise ValueError(f"num_envs={num_envs} must be at least 1")
+        self.cfg = cfg
+        self.num_envs = num_envs
+        self.device = torch.device(device)
+        self.num_levels = terrain.num_levels
+        self.max_level = terrain.num_levels - 1
+        if not 0 <= cfg.init_max_level <= self.max_level:
+            raise ValueError(
+                f"init_max_level={cfg.init_max_level} is outside [0, {self.max_level}]"
+            )
+        # Families present in the terrain and their columns, padded: cols[f, k], ncols[f].
+        cols = [terrain.family_columns(f) for f in FAMILIES]
+        self._ncols = torch.tensor([len(c) for c in cols], device=self.device)  # [F]
+        width = max(1, max(len(c) for c in cols))
+        padded = np.zeros((len(FAMILIES), width), dtype=np.int64)
+        for f, c in enumerate(cols):
+            padded[f, : len(c)] = c
+        self._cols = torch.as_tensor(padded, device=self.device)  # [F, maxcols]
+        props = cfg.proportions if cfg.proportions is not None else terrain.cfg.proportions
+        unknown = set(props) - set(FAMILIES)
+        if unknown:
+            raise ValueError(f"unknown families {sorted(unknown)} in proportions; use {FAMILIES}")
+        w = torch.tensor([max(0.0, float(props.get(f, 0.0))) for f in FAMILIES], device=self.device)
+        w = w * (self._ncols > 0)
+        if w.sum() <= 0:
+            raise ValueError(f"proportions={props} give no family that the terrain has")
+        self.family_weights = w / w.sum()  # [F]
+        centers = terrain.tile_center_w(
+            np.arange(terrain.num_levels)[:, None], np.arange(terrain.num_cols)[None, :]
+        )
+        self._tile_center_w = torch.as_tensor(
+            centers, dtype=torch.float32, device=self.device
+        )  # [L, C, 2]
+        self._gen = torch.Generator(device=self.device)
+        self._gen.manual_seed(int(seed))
+        self.family = torch.zeros(num_envs, dtype=torch.long, device=self.device)  # [N]
+        self.level = torch.zeros(num_envs, dtype=torch.long, device=self.device)  # [N]
+        self.col = torch.zeros(num_envs, dtype=torch.long, device=self.device)  # [N]
+        all_ids = torch.arange(num_envs, device=self.device)
+        self.family[:] = self._draw_family(num_envs, self.family_weights.expand(num_envs, -1))
+        self.level[:] = torch.randint(
+            0, cfg.init_max_level + 1, (num_envs,), generator=self._gen, device=self.device
+        )
+        self._pick_columns(all_ids)
+
+    # --- sampling helpers -------------------------------------------------------------------
+    def _draw_family(self, m: int, weights: Tensor) -> Tensor:
+        return torch.multinomial(weights, 1, generator=self._gen).view(m)
+
+    def _pick_columns(self, env_ids: Tensor) -> None:
+        f = self.family[env_ids]
+        u = torch.rand(len(env_ids), generator=self._gen, device=self.device)
+        k = (u * self._ncols[f]).long().clamp(max=self._ncols[f] - 1)
+        self.col[env_ids] = self._cols[f, k]
+
+    # --- curriculum -----------------------------------------------------------------------------
+    def update(self, env_ids: Tensor, completed: Tensor, failed: Tensor) -> None:
+        """After episodes of ``env_ids [M]`` end: +promote if ``completed``, -demote if ``failed``.
+
+        Envs completing at the top level go to a random level when ``reroll_at_max``. Each
+        updated env moves to a (random) column of its family.
+        """
+        env_ids = env_ids.to(self.device, torch.long)
+        completed = completed.to(self.device, torch.bool).view(-1)
+        failed = failed.to(self.device, torch.bool).view(-1)
+        if not (len(completed) == len(failed) == len(env_ids)):
+            raise ValueError("env_ids, completed and failed must have the same length [M]")
+        lv = self.level[env_ids]
+        at_max = lv >= self.max_level
+        new = (
+            lv
+            + self.cfg.promote_on_complete * completed.long()
+            - self.cfg.demote_on_failure * failed.long()
+        )
+        if self.cfg.reroll_at_max:
+            rnd = torch.randint(
+                0, self.num_levels, lv.shape, generator=self._gen, device=self.device
+            )
+            new = torch.where(completed & at_max, rnd, new)
+        self.level[env_ids] = new.clamp(0, self.max_level)
+        self._pick_columns(env_ids)
+
+    def spawn_xy_w(self, env_ids: Tensor) -> Tensor:
+        """World xy ``[M, 2]``: tile centre + uniform offset in ``[-spawn_offset_m, +]^2``."""
+        env_ids = env_ids.to(self.device, torch.long)
+        c = self._tile_center_w[self.level[env_ids], self.col[env_ids]]
+        u = torch.rand(len(env_ids), 2, generator=self._gen, device=self.device)
+        return c + (2 * u - 1) * self.cfg.spawn_offset_m
+
+    # --- behaviour-terrain compatibility ---------------------------------------------------------
+    def max_level_table(self, tags: Sequence[str]) -> Tensor:
+        """Highest allowed level ``[T, F]`` long per tag and family (-1 = family not allowed)."""
+        rows = []
+        for tag in tags:
+            rule = self.cfg.compat.get(tag)
+            if rule is None:
+                rows.append([self.max_level] * len(FAMILIES))
+                continue
+            unknown = set(rule) - set(FAMILIES)
+            if unknown:
+                raise ValueError(f"compat[{tag!r}] names unknown families {sorted(unknown)}")
+            rows.append([min(int(rule[f]), self.max_level) if f in rule else -1 for f in FAMILIES])
+        return torch.tensor(rows, dtype=torch.long, device=self.device).view(
+            len(tags), len(FAMILIES)
+        )
+
+    def compatible(self, env_ids: Tensor, max_level: Tensor) -> Tensor:
+        """Bool ``[M]``: is each env's (family, level) allowed by its row ``max_level [M, F]``?"""
+        env_ids = env_ids.to(self.device, torch.long)
+        allowed = max_level.gather(1, self.family[env_ids, None]).view(-1)
+        return self.level[env_ids] <= allowed
+
+    def make_compatible(self, env_ids: Tensor, max_level: Tensor) -> None:
+        """Move excluded envs: redraw the family among allowed ones (by proportion) if needed,
+        then cap the level at the allowed maximum. ``max_level [M, F]``: rows of
+        ``max_level_table`` for each env's motion. A row allowing nothing raises ValueError."""
+        env_ids = env_ids.to(self.device, torch.long)
+        max_level = max_level.to(self.device, torch.long)
+        ok_family = max_level >= 0  # [M, F]
+        weights = self.family_weights[None] * ok_family  # [M, F]
+        if bool((weights.sum(1) <= 0).any()):
+            raise ValueError("a motion's compat rule allows no family present in the terrain")
+        fam = self.family[env_ids]
+        bad_family = ~ok_family.gather(1, fam[:, None]).view(-1)
+        if bool(bad_family.any()):
+            redraw = self._draw_family(len(env_ids), weights)
+            self.family[env_ids] = torch.where(bad_family, redraw, fam)
+        fam = self.family[env_ids]
+        cap = max_level.gather(1, fam[:, None]).view(-1)
+        self.level[env_ids] = torch.minimum(self.level[env_ids], cap)
+        self._pick_columns(env_ids)
+
+    # --- reporting and checkpoints -------------------------------------------------------------
+    def stats(self) -> dict[str, float]:
+        """``terrain_level_mean``, ``terrain_level_mean/<family>``, ``terrain_frac_at_max``."""
+        lv = self.level.float()
+        out = {
+            "terrain_level_mean": float(lv.mean()),
+            "terrain_frac_at_max": float((self.level == self.max_level).float().mean()),
+        }
+        for f, name in enumerate(FAMILIES):
+            mask = self.family == f
+            if bool(mask.any()):
+                out[f"terrain_level_mean/{name}"] = float(lv[mask].mean())
+        return out
+
+    def state_dict(self) -> dict[str, Tensor]:
+        """Per-env state and the generator state (CPU tensors)."""
+        return {
+            "family": self.family.cpu(),
+            "level": self.level.cpu(),
+            "col": self.col.cpu(),
+            "generator": self._gen.get_state(),
+        }
+
+    def load_state_dict(self, state: dict[str, Tensor]) -> None:
+        """Restore ``state_dict()``; the env count must match."""
+        if state["level"].shape != (self.num_envs,):
+            raise ValueError(
+                f"checkpoint has {tuple(state['level'].shape)} envs, this curriculum {self.num_envs}"
+            )
+        self.family.copy_(state["family"].to(self.device))
+        self.level.copy_(state["level"].to(self.device))
+        self.col.copy_(state["col"].to(self.device))
+        self._gen.set_state(state["generator"])
