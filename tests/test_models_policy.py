@@ -209,8 +209,8 @@ def test_injection_rejects_incompatible_requests():
 def test_build_policy_errors_name_the_fix():
     with pytest.raises(ValueError, match="priv_dim"):
         build_policy()
-    with pytest.raises(ValueError, match="terrain_encoder"):
-        build_policy(priv_dim=P, perception=True, terrain_encoder="lidar")
+    with pytest.raises(ValueError, match=r"model\.terrain\.encoder='lidar'"):
+        build_policy(priv_dim=P, perception=True, terrain={"encoder": "lidar"})
     with pytest.raises(TypeError, match="unknown"):
         build_policy(priv_dim=P, tokens=3)
     with pytest.raises(ValueError, match="even width"):

@@ -267,3 +267,10 @@ def test_toy_command_trains_and_reports(tmp_path, capsys):
     main(["--num-envs", "8", "--iterations", "2", "--run-dir", str(tmp_path), "--hidden", "8"])
     assert "s/iteration" in capsys.readouterr().out
     assert len(read_metrics(tmp_path / "metrics.jsonl")) == 2
+
+
+def test_time_budget_stops_with_a_checkpoint(tmp_path):
+    trainer = _trainer(tmp_path / "budget", time_budget_s=1e-6, save_every=100)
+    assert trainer.train() == "budget"
+    assert trainer.iteration == 1  # the iteration in flight is finished, no more
+    assert latest_checkpoint(tmp_path / "budget") == checkpoint_path(tmp_path / "budget", 1)

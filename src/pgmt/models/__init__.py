@@ -12,6 +12,7 @@ from pgmt.models.config import (
     HistoryAttentionConfig,
     IntentFusionConfig,
     PolicyConfig,
+    PolicyTerrainConfig,
     ZeroMapEncoderConfig,
     build_module,
 )
@@ -46,6 +47,7 @@ __all__ = [
     "IntentFusionConfig",
     "PGMTPolicy",
     "PolicyConfig",
+    "PolicyTerrainConfig",
     "TerrainEncoder",
     "ZeroMapEncoderConfig",
     "ZeroMapTerrainEncoder",

@@ -208,6 +208,42 @@ class CriticConfig:
 
 
 @dataclass
+class PolicyTerrainConfig:
+    """Which terrain encoder stage 2 uses and its sizes (the terrain-perception ablations)."""
+
+    encoder: str = "glimpse"
+    """glimpse, fixed, cnn or none (NoHeight: the glimpse encoder fed a zero map)"""
+    num_glimpses: int = 4
+    """N_g for glimpse / none"""
+    max_offset_m: float = 0.8
+    """bound on |x|, |y| of a glimpse centre (m)"""
+    crop_size: int = 5
+    """crop samples per side"""
+    crop_spacing_m: float = 0.1
+    """crop sample spacing (m)"""
+    selector_hidden_dims: list[int] = field(default_factory=lambda: [256, 128])
+    """position selector MLP hidden widths"""
+    token_hidden_dims: list[int] = field(default_factory=lambda: [64])
+    """token MLP hidden widths (glimpse, fixed, none)"""
+    fixed_locations_m: list[list[float]] = field(
+        default_factory=lambda: [list(p) for p in FIXED_GLIMPSE_LOCATIONS_M]
+    )
+    """`fixed` crop centres (m, robot frame)"""
+    cnn_channels: list[int] = field(default_factory=lambda: [16, 32])
+    """`cnn` convolution channels"""
+    gate_init: float = 0.0
+    """initial IFM gate on terrain attention weights; 0 makes injection leave actions unchanged"""
+
+    def __post_init__(self) -> None:
+        if self.encoder not in TERRAIN_ENCODER_KINDS:
+            raise ValueError(
+                f"model.terrain.encoder={self.encoder!r}: use one of {TERRAIN_ENCODER_KINDS}"
+            )
+        if self.num_glimpses < 1:
+            raise ValueError(f"model.terrain.num_glimpses={self.num_glimpses}: need at least 1")
+
+
+@dataclass
 class PolicyConfig:
     """The whole policy; ``instantiate`` on it returns a `pgmt.models.policy.PGMTPolicy`."""
 
@@ -248,28 +284,8 @@ class PolicyConfig:
     """reward group names in the env's order"""
     perception: bool = False
     """False: stage 1 (no terrain tokens); True: stage 2 (terrain encoder feeds the IFM)"""
-    terrain_encoder: str = "glimpse"
-    """kind used when perception is on: glimpse, fixed, cnn or none (NoHeight: zero map)"""
-    num_glimpses: int = 4
-    """N_g for glimpse / none"""
-    glimpse_max_offset_m: float = 0.8
-    """bound on |x|, |y| of a glimpse centre (m)"""
-    crop_size: int = 5
-    """crop samples per side"""
-    crop_spacing_m: float = 0.1
-    """crop sample spacing (m)"""
-    selector_hidden_dims: list[int] = field(default_factory=lambda: [256, 128])
-    """position selector MLP hidden widths"""
-    terrain_token_hidden_dims: list[int] = field(default_factory=lambda: [64])
-    """token MLP hidden widths (glimpse, fixed, none)"""
-    fixed_locations_m: list[list[float]] = field(
-        default_factory=lambda: [list(p) for p in FIXED_GLIMPSE_LOCATIONS_M]
-    )
-    """`fixed` crop centres (m, robot frame)"""
-    cnn_channels: list[int] = field(default_factory=lambda: [16, 32])
-    """`cnn` convolution channels"""
-    terrain_gate_init: float = 0.0
-    """initial IFM gate on terrain attention weights; 0 makes injection leave actions unchanged"""
+    terrain: PolicyTerrainConfig = field(default_factory=lambda: PolicyTerrainConfig())
+    """the terrain encoder of stage 2 (``model.terrain.*`` on the command line)"""
 
     def validate(self) -> None:
         """Raise ValueError naming the bad field and the fix."""
@@ -285,10 +301,6 @@ class PolicyConfig:
             )
         if self.critic_type not in ("split", "aggregate"):
             raise ValueError(f"critic_type={self.critic_type!r}: use 'split' or 'aggregate'")
-        if self.terrain_encoder not in TERRAIN_ENCODER_KINDS:
-            raise ValueError(
-                f"terrain_encoder={self.terrain_encoder!r}: use one of {TERRAIN_ENCODER_KINDS}"
-            )
         if self.num_ref_frames < 1:
             raise ValueError(f"num_ref_frames={self.num_ref_frames}: need at least 1")
 
@@ -307,6 +319,7 @@ class PolicyConfig:
         """Config of the terrain encoder, or None in stage 1."""
         if not self.perception:
             return None
+        t = self.terrain
         common = dict(
             token_dim=self.token_dim,
             map_size=self.map_size,
@@ -314,38 +327,36 @@ class PolicyConfig:
             activation=self.activation,
         )
         crop = dict(
-            crop_size=self.crop_size,
-            crop_spacing_m=self.crop_spacing_m,
-            token_hidden_dims=list(self.terrain_token_hidden_dims),
+            crop_size=t.crop_size,
+            crop_spacing_m=t.crop_spacing_m,
+            token_hidden_dims=list(t.token_hidden_dims),
         )
-        if self.terrain_encoder in ("glimpse", "none"):
-            cls = (
-                GlimpseEncoderConfig if self.terrain_encoder == "glimpse" else ZeroMapEncoderConfig
-            )
+        if t.encoder in ("glimpse", "none"):
+            cls = GlimpseEncoderConfig if t.encoder == "glimpse" else ZeroMapEncoderConfig
             return cls(
-                num_glimpses=self.num_glimpses,
+                num_glimpses=t.num_glimpses,
                 obs_token_dim=self.token_dim,
                 ref_dim=self.ref_dim,
                 num_ref_frames=self.num_ref_frames,
-                max_offset_m=self.glimpse_max_offset_m,
-                selector_hidden_dims=list(self.selector_hidden_dims),
+                max_offset_m=t.max_offset_m,
+                selector_hidden_dims=list(t.selector_hidden_dims),
                 **common,
                 **crop,
             )
-        if self.terrain_encoder == "fixed":
+        if t.encoder == "fixed":
             return FixedEncoderConfig(
-                locations_m=[list(p) for p in self.fixed_locations_m], **common, **crop
+                locations_m=[list(p) for p in t.fixed_locations_m], **common, **crop
             )
-        return CnnEncoderConfig(channels=list(self.cnn_channels), **common)
+        return CnnEncoderConfig(channels=list(t.cnn_channels), **common)
 
     def num_terrain_tokens(self) -> int:
         """Terrain tokens the encoder emits (0 in stage 1)."""
         if not self.perception:
             return 0
-        if self.terrain_encoder in ("glimpse", "none"):
-            return self.num_glimpses
-        if self.terrain_encoder == "fixed":
-            return len(self.fixed_locations_m)
+        if self.terrain.encoder in ("glimpse", "none"):
+            return self.terrain.num_glimpses
+        if self.terrain.encoder == "fixed":
+            return len(self.terrain.fixed_locations_m)
         return 4  # cnn: 2x2 grid
 
     def ifm_config(self) -> IntentFusionConfig:
@@ -356,7 +367,7 @@ class PolicyConfig:
             num_ref_frames=self.num_ref_frames,
             num_terrain_tokens=self.num_terrain_tokens(),
             rope_base=self.rope_base,
-            terrain_gate_init=self.terrain_gate_init,
+            terrain_gate_init=self.terrain.gate_init,
         )
 
     def actor_config(self) -> ActorConfig:

@@ -32,7 +32,8 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.modules import IndependentNormal, ProbabilisticActor
 
-from pgmt.models.config import STAGE2_GROUPS, PolicyConfig, build_module
+from pgmt.config import from_mapping
+from pgmt.models.config import STAGE2_GROUPS, PolicyConfig, PolicyTerrainConfig, build_module
 from pgmt.models.heads import ActorHead, CriticHead
 from pgmt.models.history import HistoryAttention
 from pgmt.models.intent import IntentFusion
@@ -175,12 +176,14 @@ def build_policy(
     if cfg is None:
         cfg = PolicyConfig()
     elif isinstance(cfg, Mapping):
-        cfg = PolicyConfig(**{k: v for k, v in cfg.items() if k != "_target_"})
+        cfg = from_mapping(PolicyConfig, {k: v for k, v in cfg.items() if k != "_target_"})
     fields = {f.name for f in dataclasses.fields(PolicyConfig)}
     unknown = sorted(set(overrides) - fields)
     if unknown:
         raise TypeError(f"unknown PolicyConfig fields {unknown}; known: {sorted(fields)}")
     overrides = {k: _plain(v) for k, v in overrides.items() if k != "_target_"}
+    if isinstance(overrides.get("terrain"), Mapping):
+        overrides["terrain"] = from_mapping(PolicyTerrainConfig, overrides["terrain"], "terrain")
     return PGMTPolicy(dataclasses.replace(cfg, **overrides))
 
 
@@ -207,7 +210,7 @@ def inject_perception(
     ``terrain_encoder`` (glimpse, fixed, cnn, none; default the config's), ``reward_groups``
     (must contain the stage-1 groups; rows copied by name, new heads start at 0), ``priv_dim``
     (>= stage 1's; new privileged features appended at the end start with zero weight) and
-    other `PolicyConfig` fields of the new parts (``num_glimpses``, ...) may change; the
+    other `PolicyConfig` fields of the new parts (``terrain``, ...) may change; the
     architecture of the stage-1 parts may not (their state dicts load strictly).
 
     With ``terrain_gate_init = 0`` (default) the returned policy's action mean and the values
@@ -219,7 +222,7 @@ def inject_perception(
     changes: dict[str, Any] = dict(overrides)
     changes.update(perception=True, reward_groups=list(reward_groups))
     if terrain_encoder is not None:
-        changes["terrain_encoder"] = terrain_encoder
+        changes["terrain"] = dataclasses.replace(cfg1.terrain, encoder=terrain_encoder)
     if priv_dim is not None:
         changes["priv_dim"] = priv_dim
     device = next(stage1.parameters()).device

@@ -68,8 +68,10 @@ class TrainerConfig:
     """Stop after this many PPO iterations (counted over resumes)."""
     seed: int = 0
     """Base seed; rank r of a distributed run uses seed + r."""
-    stage: str = "stage1"
+    stage: str = "pretrain"
     """Training stage name stored in checkpoints (a checkpoint of another stage is refused)."""
+    time_budget_s: float | None = None
+    """Stop (with a checkpoint) once this much wall-clock time has passed in ``train`` (s)."""
     normalize_observations: bool = True
     """Normalise observations with running mean/variance (saved in checkpoints)."""
     normalize_keys: list[str] | None = None
@@ -89,3 +91,5 @@ class TrainerConfig:
         for name in ("steps_per_env", "max_iterations", "save_every", "plot_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
+        if self.time_budget_s is not None and self.time_budget_s <= 0:
+            raise ValueError(f"time_budget_s={self.time_budget_s} must be > 0 (or None: no budget)")

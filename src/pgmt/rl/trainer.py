@@ -414,8 +414,8 @@ class Trainer:
     def train(self, num_iterations: int | None = None) -> str:
         """Run until ``max_iterations`` (or ``num_iterations`` more); returns why it stopped.
 
-        Returns ``"done"`` or ``"interrupted"`` (SIGINT/SIGTERM: the current iteration is
-        finished and a checkpoint saved).
+        Returns ``"done"``, ``"budget"`` (``cfg.time_budget_s`` spent) or ``"interrupted"``
+        (SIGINT/SIGTERM); in every case the current iteration is finished and a checkpoint saved.
         """
         stop_at = self.cfg.max_iterations
         if num_iterations is not None:
@@ -442,6 +442,7 @@ class Trainer:
         )
         reason = "done"
         saved_at = None
+        started = time.perf_counter()
         try:
             while self.iteration < stop_at:
                 record = self.iterate()
@@ -456,6 +457,10 @@ class Trainer:
                     self.logger.plot()
                 if self._should_stop():
                     reason = "interrupted"
+                    break
+                budget = self.cfg.time_budget_s
+                if budget is not None and time.perf_counter() - started >= budget:
+                    reason = "budget"
                     break
             if saved_at != self.iteration:
                 self.save()
