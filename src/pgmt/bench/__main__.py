@@ -1,0 +1,31 @@
+"""``python -m pgmt.bench SUBCOMMAND [options]``: dispatch to one benchmark module.
+
+A subcommand is a module ``pgmt.bench.<name>`` with ``add_arguments(parser)`` and
+``run(args) -> int``; register it in `SUBCOMMANDS`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+SUBCOMMANDS: dict[str, str] = {
+    "sim": "raw batched physics throughput of pgmt.sim (physics and env steps/s)",
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m pgmt.bench", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="SUBCOMMAND")
+    modules = {}
+    for name, help_text in SUBCOMMANDS.items():
+        module = importlib.import_module(f"pgmt.bench.{name}")
+        modules[name] = module
+        module.add_arguments(sub.add_parser(name, help=help_text, description=help_text))
+    args = parser.parse_args(argv)
+    return int(modules[args.command].run(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

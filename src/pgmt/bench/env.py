@@ -1,0 +1,162 @@
+"""``python -m pgmt.bench env``: env-steps/s of ``TrackingEnv`` against the raw simulator.
+
+Both run the same scene (the G1 on flat ground, or the stage-2 terrain) with the same number of
+worlds, interleaved in ``--repeats`` blocks of ``--steps`` control steps so that load changes
+on a shared machine hit both alike; each side's fastest block counts. The env side is a full
+``step_and_maybe_reset`` with observations, rewards, terminations and auto-resets (zero
+actions: the default pose; ``--gain-scale 8`` keeps the G1 standing, as in ``bench sim``); the
+raw side is ``sim.step`` plus every read-out. ``ratio`` = env time / raw time per step, from
+process CPU time (robust to other load on a shared machine); ``wall_ratio`` from wall time.
+By default both sides run single-threaded (``--nthread 1``, one torch thread), so CPU time and
+wall time measure the same work; ``--nthread 0`` uses every core for the physics.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import torch
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--backend", choices=("mujoco", "mjwarp"), default="mujoco")
+    parser.add_argument("--worlds", type=int, default=64, help="number of worlds N")
+    parser.add_argument("--steps", type=int, default=100, help="control steps per timed block")
+    parser.add_argument("--repeats", type=int, default=5, help="interleaved blocks per side")
+    parser.add_argument("--warmup", type=int, default=10, help="untimed steps first")
+    parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
+    parser.add_argument("--stage", default="pretrain", choices=("pretrain", "inject"))
+    parser.add_argument("--gain-scale", type=float, default=8.0,
+                        help="PD gain factor on both sides (8: the G1 stands at zero action)")  # fmt: skip
+    parser.add_argument("--no-randomization", action="store_true")
+    parser.add_argument("--motions", choices=("synthetic", "builtin"), default="synthetic",
+                        help="two 2-min synthetic clips (few resets) or the built-in set "
+                        "(5-9 s clips: an auto-reset every few seconds per env)")  # fmt: skip
+    parser.add_argument("--nthread", type=int, default=1, help="mujoco threads (0: all cores)")
+    parser.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+
+
+def measure(args: argparse.Namespace) -> dict[str, object]:
+    from pgmt.bench.sim import READOUTS, machine_name
+    from pgmt.envs import EnvConfig, RandomizationConfig, TrackingEnv
+    from pgmt.motion.library import MotionLibrary
+    from pgmt.motion.process import process_clip
+    from pgmt.motion.testing import synthetic_raw_clip
+    from pgmt.sim import build_scene, make_sim
+
+    n = args.worlds
+    if args.torch_threads > 0:
+        torch.set_num_threads(args.torch_threads)
+    opts = {"nthread": args.nthread} if args.backend == "mujoco" else {}
+    terrain = None
+    if args.stage == "inject":
+        from pgmt.terrain import TerrainConfig, generate_terrain
+
+        terrain = generate_terrain(TerrainConfig(), seed=0)
+    if args.motions == "builtin":
+        motions = MotionLibrary.from_config(device=args.device)
+    else:
+        clips = [
+            process_clip(synthetic_raw_clip(num_frames=6000, name=f"bench{i}", speed=s,
+                                            yaw_rate=0.2, joint_amp=0.05))
+            for i, s in enumerate((0.0, 0.3))
+        ]  # fmt: skip
+        motions = MotionLibrary(clips, device=args.device)
+    rz = RandomizationConfig(enabled=not args.no_randomization)
+    cfg = EnvConfig(num_envs=n, stage=args.stage, backend=args.backend, device=args.device,
+                    randomization=rz)  # fmt: skip
+    model = build_scene(terrain)
+    env = TrackingEnv(cfg, motions, sim=make_sim(args.backend, model, n, device=args.device, **opts),
+                      terrain=terrain)  # fmt: skip
+    raw = make_sim(args.backend, model, n, device=args.device, **opts)
+    ids = torch.arange(n, device=raw.device)
+    for sim in (env.sim, raw):
+        sim.set_actuator_gains(ids, args.gain_scale * sim.default_kp.repeat(n, 1),
+                               args.gain_scale * sim.default_kd.repeat(n, 1))  # fmt: skip
+    td = env.reset()
+    raw.reset(ids, env.sim.qpos.clone(), env.sim.qvel.clone())
+    action = torch.zeros(n, 29, device=env.device)
+    targets = env._default_q.expand(n, -1).contiguous()
+
+    def env_block(steps: int) -> tuple[float, float]:
+        nonlocal td
+        t0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(steps):
+            td["action"] = action
+            _, td = env.step_and_maybe_reset(td)
+        _sync(env.device)
+        return time.perf_counter() - t0, time.process_time() - c0
+
+    def raw_block(steps: int) -> tuple[float, float]:
+        t0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(steps):
+            raw.step(targets)
+            for name in READOUTS:
+                getattr(raw, name)
+        _sync(raw.device)
+        return time.perf_counter() - t0, time.process_time() - c0
+
+    env_block(args.warmup)
+    raw_block(args.warmup)
+    env.episode_stats()
+    t_env, t_raw = [], []
+    for _ in range(args.repeats):
+        t_env.append(env_block(args.steps))
+        t_raw.append(raw_block(args.steps))
+    stats = env.episode_stats()
+    we, wr = min(t[0] for t in t_env), min(t[0] for t in t_raw)  # wall
+    te, tr = min(t[1] for t in t_env), min(t[1] for t in t_raw)  # CPU
+    return {
+        "benchmark": "env",
+        "backend": args.backend,
+        "device": str(env.device),
+        "stage": args.stage,
+        "worlds": n,
+        "steps": args.steps,
+        "repeats": args.repeats,
+        "gain_scale": args.gain_scale,
+        "randomization": not args.no_randomization,
+        "motions": args.motions,
+        "env_steps_per_s": n * args.steps / te,
+        "sim_env_steps_per_s": n * args.steps / tr,
+        "ratio": te / tr,
+        "wall_ratio": we / wr,
+        "env_ms_per_step": 1e3 * te / args.steps,
+        "sim_ms_per_step": 1e3 * tr / args.steps,
+        "nthread": args.nthread,
+        "episodes_finished": stats.get("episode/count", 0.0),
+        "resets_per_step": stats.get("episode/count", 0.0) / (args.repeats * args.steps),
+        "machine": machine_name(args.device),
+        "torch_threads": torch.get_num_threads(),
+        "timing": "process CPU time, fastest block of each side",
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.worlds < 1 or args.steps < 1 or args.repeats < 1 or args.warmup < 0:
+        raise SystemExit("--worlds, --steps, --repeats must be >= 1 and --warmup >= 0")
+    result = measure(args)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        width = max(len(k) for k in result)
+        for k, v in result.items():
+            text = f"{v:,.3f}" if isinstance(v, float) else str(v)
+            print(f"{k:<{width}}  {text}")
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    p = argparse.ArgumentParser(prog="python -m pgmt.bench.env", description=__doc__)
+    add_arguments(p)
+    sys.exit(run(p.parse_args()))

@@ -1,0 +1,178 @@
+"""``mjwarp`` backend: mujoco-warp on CUDA (or the warp CPU device, for tests).
+
+All worlds live in one `mujoco_warp.Data`; torch reads and writes its arrays in place through
+zero-copy `wp.to_torch` views. The randomisable model fields are put on the device with a
+leading world dimension (``put_model(batch_sizes=...)``; mujoco-warp indexes such fields by
+``worldid % shape[0]``), so per-world values are plain tensor writes. On CUDA the
+``decimation`` substeps are captured once as a CUDA graph and replayed each `step`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+import mujoco
+import mujoco_warp as mjw
+import torch
+import warp as wp
+from torch import Tensor
+
+from pgmt.sim.base import BatchedSim
+
+wp.config.quiet = True  # no banner on init
+wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)  # no per-kernel load lines
+
+BATCHED_MODEL_FIELDS: tuple[str, ...] = (
+    "geom_friction",
+    "body_mass",
+    "body_subtreemass",
+    "body_ipos",
+    "actuator_gainprm",
+    "actuator_biasprm",
+)
+"""Model fields given one value per world (the randomisation setters write them)."""
+
+
+class MjwarpSim(BatchedSim):
+    """`BatchedSim` on mujoco-warp."""
+
+    backend = "mjwarp"
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        num_worlds: int,
+        device: str | torch.device = "cpu",
+        decimation: int = 4,
+        nconmax: int = 48,
+        njmax: int = 192,
+        use_cuda_graph: bool = True,
+    ):
+        tdev = torch.device(device)
+        if tdev.type == "cuda":
+            if not torch.cuda.is_available():
+                raise ValueError("device='cuda' requested but torch sees no CUDA device")
+            if tdev.index is None:
+                tdev = torch.device("cuda", torch.cuda.current_device())
+        elif tdev.type != "cpu":
+            raise ValueError(f"the mjwarp backend runs on 'cpu' or 'cuda', got device={device!r}")
+        for name, value in (("nconmax", nconmax), ("njmax", njmax)):
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive int, got {value!r}")
+        super().__init__(model, num_worlds, tdev, decimation)
+        self.nconmax, self.njmax = nconmax, njmax
+        wp.init()
+        self._wp_device = wp.device_from_torch(tdev)
+        self.use_cuda_graph = bool(use_cuda_graph) and self._wp_device.is_cuda
+        self._graph = None
+        if self._wp_device.is_cuda:
+            self._stream = torch.cuda.Stream(device=tdev)
+            self._wp_stream = wp.stream_from_torch(self._stream)
+        with self._scope():
+            self._m = mjw.put_model(
+                model, batch_sizes={f: num_worlds for f in BATCHED_MODEL_FIELDS}
+            )
+            data = mujoco.MjData(model)
+            mujoco.mj_forward(model, data)
+            self._d = mjw.put_data(model, data, nworld=num_worlds, nconmax=nconmax, njmax=njmax)
+        d = self._d
+        view = wp.to_torch
+        self._views: dict[str, Tensor] = {
+            "qpos": view(d.qpos),  # [N, nq]
+            "qvel": view(d.qvel),  # [N, nv]
+            "xpos": view(d.xpos),  # [N, nbody, 3]
+            "xquat": view(d.xquat),  # [N, nbody, 4] wxyz
+            "cvel": view(d.cvel),  # [N, nbody, 6] (ang, lin)
+            "subtree_com": view(d.subtree_com),  # [N, nbody, 3]
+            "sensordata": view(d.sensordata),  # [N, nsensordata]
+        }
+        self._ctrl = view(d.ctrl)  # [N, nu]
+        self._state_to_clear = [
+            view(a)
+            for a in (d.qacc_warmstart, d.act, d.qfrc_applied, d.xfrc_applied, d.time)
+            if a.size
+        ]
+        self._fields = {f: view(getattr(self._m, f)) for f in BATCHED_MODEL_FIELDS}
+        if self.use_cuda_graph:
+            self._capture()
+
+    # ------------------------------------------------------------------ warp calls
+    @contextlib.contextmanager
+    def _scope(self):
+        """Run warp work on the sim's device; on CUDA on the sim's own stream, ordered after
+        (and before) torch's current stream by stream waits, without host syncs. (The legacy
+        default stream torch uses cannot be captured into a graph.)"""
+        if not self._wp_device.is_cuda:
+            with wp.ScopedDevice(self._wp_device):
+                yield
+            return
+        current = torch.cuda.current_stream(self.device)
+        self._stream.wait_stream(current)
+        with wp.ScopedStream(self._wp_stream):
+            yield
+        current.wait_stream(self._stream)
+
+    def _refresh_kinematics(self) -> None:
+        """Positions, velocities and pos/vel sensors at the current state (no dynamics)."""
+        mjw.kinematics(self._m, self._d)
+        mjw.com_pos(self._m, self._d)
+        mjw.com_vel(self._m, self._d)
+        mjw.sensor_pos(self._m, self._d)
+        mjw.sensor_vel(self._m, self._d)
+
+    def _substeps(self) -> None:
+        for _ in range(self.decimation):
+            mjw.step(self._m, self._d)
+        self._refresh_kinematics()
+
+    def _capture(self) -> None:
+        """Compile (one un-captured run), then capture the substeps; the state is restored."""
+        saved = {k: v.clone() for k, v in self._views.items() if k in ("qpos", "qvel")}
+        saved_clear = [t.clone() for t in self._state_to_clear]
+        with self._scope():
+            self._substeps()
+            with wp.ScopedCapture(device=self._wp_device, stream=self._wp_stream) as capture:
+                self._substeps()
+        self._graph = capture.graph
+        self._views["qpos"].copy_(saved["qpos"])
+        self._views["qvel"].copy_(saved["qvel"])
+        for t, s in zip(self._state_to_clear, saved_clear, strict=True):
+            t.copy_(s)
+        with self._scope():
+            mjw.forward(self._m, self._d)
+
+    # ------------------------------------------------------------------ hooks
+    def _reset(self, env_ids: Tensor, qpos: Tensor, qvel: Tensor, ctrl: Tensor) -> None:
+        self._views["qpos"][env_ids] = qpos
+        self._views["qvel"][env_ids] = qvel
+        self._ctrl[env_ids] = ctrl
+        for t in self._state_to_clear:
+            t[env_ids] = 0
+        # forward runs on every world; keep the other worlds' sensors (their acceleration-stage
+        # values belong to their last substep, as after a step)
+        sensordata = self._views["sensordata"]
+        keep = torch.ones(self.num_worlds, dtype=torch.bool, device=self.device)
+        keep[env_ids] = False
+        saved = sensordata[keep]
+        with self._scope():
+            mjw.forward(self._m, self._d)
+        sensordata[keep] = saved
+
+    def _step(self, ctrl: Tensor) -> None:
+        self._ctrl.copy_(ctrl)
+        with self._scope():
+            if self._graph is not None:
+                wp.capture_launch(self._graph)
+            else:
+                self._substeps()
+
+    def _set_qvel(self, env_ids: Tensor, qvel: Tensor) -> None:
+        self._views["qvel"][env_ids] = qvel
+        with self._scope():
+            self._refresh_kinematics()
+
+    def _raw(self, name: str) -> Tensor:
+        return self._views[name]
+
+    def _model_field(self, name: str) -> Tensor:
+        return self._fields[name]

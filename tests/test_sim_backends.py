@@ -1,0 +1,423 @@
+"""Both `pgmt.sim` backends on the real G1, checked against C MuJoCo computed independently.
+
+One module-scoped sim per backend (mjwarp runs on the warp CPU device and compiles its kernels
+once per process), shared by every test here; each test starts with `_fresh`, which restores
+the default model parameters and state.
+
+The default G1 gains (kp = armature * (2 pi 10 Hz)^2) cannot hold the default pose open-loop:
+the two ankles give 2 x 28.5 N m/rad of pitch stiffness while the robot as an inverted pendulum
+needs about m g h = 33 kg * 9.81 * 0.67 m = 217 N m/rad, so it tips over in about 1.5 s. Tests
+that need a standing robot therefore raise all gains 8x with `set_actuator_gains`.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+
+from pgmt import robot
+from pgmt.sim import BatchedSim, build_scene, default_state, make_sim
+
+pytestmark = pytest.mark.slow
+
+N = 4
+DECIMATION = 4
+STIFF = 8.0  # gain factor that lets the G1 stand (see the module docstring)
+
+# mujoco vs mjwarp (float32) from the same state under the same actions. Measured on this
+# machine (stiff stance, targets = default + 0.1 rad noise, seed 3): max |qpos difference| is
+# 3e-7 after 1 control step, 2e-5 after 15, 1.4e-4 after 25, 7e-4 after 60, and then grows
+# chaotically (3e-2 after 65, contact events flip). 25 steps with tolerance 1e-3 keeps 7x margin.
+PARITY_STEPS = 25
+PARITY_QPOS_TOL = 1e-3
+
+
+@pytest.fixture(scope="module")
+def model() -> mujoco.MjModel:
+    return build_scene()
+
+
+@pytest.fixture(scope="module", params=["mujoco", "mjwarp"])
+def sim(request, model) -> BatchedSim:
+    return make_sim(request.param, model, N, device="cpu", decimation=DECIMATION)
+
+
+def _ids(*ids: int) -> torch.Tensor:
+    return torch.tensor(ids, dtype=torch.long)
+
+
+ALL = _ids(*range(N))
+
+
+def _fresh(sim: BatchedSim, gain: float = STIFF) -> None:
+    """Default masses, COMs, friction; gains x ``gain``; all worlds standing at rest."""
+    sim.set_friction(ALL, torch.ones(N))
+    sim.set_body_mass(ALL, sim.default_body_mass.repeat(N, 1))
+    sim.set_body_com(ALL, sim.default_body_com_b.repeat(N, 1, 1))
+    sim.set_actuator_gains(
+        ALL, gain * sim.default_kp.repeat(N, 1), gain * sim.default_kd.repeat(N, 1)
+    )
+    sim.reset(ALL, *default_state(N))
+
+
+def _default_targets() -> torch.Tensor:
+    return torch.tensor(list(robot.DEFAULT_JOINT_POS), dtype=torch.float32).repeat(N, 1)
+
+
+def _c_model(model: mujoco.MjModel, gain: float = STIFF) -> mujoco.MjModel:
+    """A host copy of ``model`` with every actuator gain scaled like `_fresh` does."""
+    m = copy.copy(model)  # mj_copyModel
+    m.actuator_gainprm[:, 0] *= gain
+    m.actuator_biasprm[:, 1:3] *= gain
+    return m
+
+
+def _act_ids(model: mujoco.MjModel) -> np.ndarray:
+    joint_of_act = [model.joint(int(model.actuator_trnid[a, 0])).name for a in range(model.nu)]
+    return np.array([joint_of_act.index(name) for name in robot.JOINT_NAMES])
+
+
+def _c_rollout(m: mujoco.MjModel, qpos, qvel, targets: np.ndarray) -> np.ndarray:
+    """Plain C MuJoCo: ``targets [T, 29]`` held for DECIMATION steps each -> qpos ``[T, 36]``."""
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos
+    d.qvel[:] = qvel
+    act = _act_ids(m)
+    out = []
+    for t in targets:
+        d.ctrl[act] = t
+        for _ in range(DECIMATION):
+            mujoco.mj_step(m, d)
+        out.append(d.qpos.copy())
+    return np.array(out)
+
+
+def _roll(sim: BatchedSim, targets: torch.Tensor) -> torch.Tensor:
+    """``targets [T, N, 29]`` -> qpos ``[T, N, 36]``."""
+    out = []
+    for t in targets:
+        sim.step(t)
+        out.append(sim.qpos)
+    return torch.stack(out)
+
+
+def _reference_readouts(model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray):
+    """C MuJoCo read-outs at one state: body pose, body-origin velocity (mj_objectVelocity of the
+    body frame, mjOBJ_XBODY)."""
+    d = mujoco.MjData(model)
+    d.qpos[:] = qpos
+    d.qvel[:] = qvel
+    mujoco.mj_forward(model, d)
+    ids = [model.body(n).id for n in robot.BODY_NAMES]
+    vel = np.zeros((len(ids), 6))
+    for k, b in enumerate(ids):
+        mujoco.mj_objectVelocity(model, d, mujoco.mjtObj.mjOBJ_XBODY, b, vel[k], 0)
+    return d, d.xpos[ids], d.xquat[ids], vel[:, 3:], vel[:, :3]
+
+
+def _foot_force_reference(model: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+    """Net ground force on each foot body from d.contact (mj_contactForce), world frame."""
+    out = np.zeros((2, 3))
+    feet = [model.body(n).id for n in robot.FEET_BODY_NAMES]
+    f6 = np.zeros(6)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        mujoco.mj_contactForce(model, d, i, f6)
+        frame = c.frame.reshape(3, 3)  # rows: normal, tangent1, tangent2
+        f_on_geom2 = frame.T @ f6[:3]  # positive normal force pushes geom2 along the normal
+        for k, foot in enumerate(feet):
+            if model.geom_bodyid[c.geom2] == foot:
+                out[k] += f_on_geom2
+            elif model.geom_bodyid[c.geom1] == foot:
+                out[k] -= f_on_geom2
+    return out
+
+
+# --------------------------------------------------------------------------------- standing
+def test_default_pose_stands_5s(sim):
+    """Stiff PD on the default pose holds the G1 up for 5 s; the feet carry its weight."""
+    _fresh(sim)
+    targets = _default_targets()
+    heights, uprights = [], []
+    for _ in range(int(round(5.0 / sim.control_dt))):
+        sim.step(targets)
+        quat = sim.body_quat_w[:, 0]  # pelvis
+        # z component of the pelvis z axis in the world frame
+        uprights.append(1 - 2 * (quat[:, 1] ** 2 + quat[:, 2] ** 2))
+        heights.append(sim.qpos[:, 2])
+    heights, uprights = torch.stack(heights), torch.stack(uprights)
+    assert heights.min() > 0.65, f"pelvis dropped to {heights.min():.3f} m"
+    assert uprights.min() > 0.95, "pelvis tilted"
+    final = heights[-1]
+    assert torch.allclose(final, torch.full_like(final, robot.DEFAULT_ROOT_HEIGHT), atol=0.03)
+    weight = float(sim.model.body_subtreemass[sim.layout.body_ids[0]]) * 9.81
+    fz = sim.foot_contact_force_w[..., 2].sum(dim=1)  # [N]
+    assert torch.allclose(fz, torch.full_like(fz, weight), rtol=0.03), (fz, weight)
+    # both feet bear load, pushing up
+    assert (sim.foot_contact_force_w[..., 2] > 0.2 * weight).all()
+
+
+def test_random_actions_no_nan(sim):
+    """2 s of large random targets at the default gains: everything stays finite."""
+    _fresh(sim, gain=1.0)
+    gen = torch.Generator().manual_seed(0)
+    scale = torch.tensor(robot.ACTION_SCALE.tolist(), dtype=torch.float32)
+    for _ in range(int(round(2.0 / sim.control_dt))):
+        noise = torch.randn(N, robot.NUM_JOINTS, generator=gen) * 4.0 * scale
+        sim.step(_default_targets() + noise)
+    for value in (
+        sim.qpos,
+        sim.qvel,
+        sim.body_pos_w,
+        sim.body_quat_w,
+        sim.body_lin_vel_w,
+        sim.body_ang_vel_w,
+        sim.foot_contact_force_w,
+    ):
+        assert torch.isfinite(value).all()
+
+
+# --------------------------------------------------------------------------------- read-outs
+def test_readouts_match_c_mujoco_after_step(sim, model):
+    """After steps, poses/velocities/sensors equal C MuJoCo's mj_forward at the sim's state."""
+    _fresh(sim)
+    gen = torch.Generator().manual_seed(1)
+    for _ in range(10):
+        sim.step(_default_targets() + 0.2 * torch.randn(N, robot.NUM_JOINTS, generator=gen))
+    tol = 1e-6 if sim.backend == "mujoco" else 1e-4
+    qpos, qvel = sim.qpos.double().numpy(), sim.qvel.double().numpy()
+    assert sim.qpos.shape == (N, 36) and sim.qvel.shape == (N, 35)
+    assert sim.body_pos_w.shape == (N, robot.NUM_BODIES, 3)
+    for w in range(N):
+        d, pos, quat, lin, ang = _reference_readouts(model, qpos[w], qvel[w])
+        np.testing.assert_allclose(sim.body_pos_w[w].numpy(), pos, atol=tol)
+        np.testing.assert_allclose(sim.body_quat_w[w].numpy(), quat, atol=tol)
+        np.testing.assert_allclose(sim.body_lin_vel_w[w].numpy(), lin, atol=10 * tol)
+        np.testing.assert_allclose(sim.body_ang_vel_w[w].numpy(), ang, atol=10 * tol)
+        for name in ("imu_pelvis_gyro", "imu_torso_quat", "imu_pelvis_linvel"):
+            np.testing.assert_allclose(
+                sim.sensor(name)[w].numpy(), d.sensor(name).data, atol=10 * tol
+            )
+
+
+def test_foot_forces_after_reset_match_contact_forces(sim, model):
+    """After a reset, foot forces equal the sum of mj_contactForce over each foot's contacts."""
+    _fresh(sim)
+    for _ in range(25):
+        sim.step(_default_targets())
+    qpos, qvel = sim.qpos.clone(), sim.qvel.clone()
+    sim.reset(ALL, qpos, qvel)  # read-outs now from mj_forward at exactly this state
+    ref_model = _c_model(model)
+    for w in range(N):
+        d = mujoco.MjData(ref_model)
+        d.qpos[:], d.qvel[:] = qpos[w].double().numpy(), qvel[w].double().numpy()
+        d.ctrl[_act_ids(model)] = qpos[w, 7:].double().numpy()
+        mujoco.mj_forward(ref_model, d)
+        ref = _foot_force_reference(ref_model, d)
+        assert ref[:, 2].min() > 50.0  # both feet loaded: a meaningful comparison
+        got = sim.foot_contact_force_w[w].double().numpy()
+        np.testing.assert_allclose(got, ref, atol=0.02 * np.abs(ref).max())
+
+
+def test_unknown_sensor_lists_names(sim):
+    with pytest.raises(ValueError, match="imu_pelvis_gyro"):
+        sim.sensor("no_such_sensor")
+
+
+# --------------------------------------------------------------------------------- resets
+def test_partial_reset_touches_only_reset_worlds(sim):
+    """Reset of worlds {1, 3} leaves worlds {0, 2} bit-for-bit on their own trajectory."""
+    gen = torch.Generator().manual_seed(2)
+    targets = _default_targets() + 0.1 * torch.randn(20, N, robot.NUM_JOINTS, generator=gen)
+
+    _fresh(sim)
+    _roll(sim, targets[:10])
+    before = {k: getattr(sim, k).clone() for k in ("qpos", "qvel", "body_pos_w")}
+    fz_before = sim.foot_contact_force_w.clone()
+    new_qpos, new_qvel = default_state(2, root_height=robot.DEFAULT_ROOT_HEIGHT + 0.05)
+    new_qvel[:, 0] = 0.3
+    sim.reset(_ids(1, 3), new_qpos, new_qvel)
+    keep = _ids(0, 2)
+    for k, v in before.items():
+        assert torch.equal(getattr(sim, k)[keep], v[keep]), k
+    assert torch.equal(sim.foot_contact_force_w[keep], fz_before[keep])
+    assert torch.equal(sim.qpos[_ids(1, 3)], new_qpos)
+    assert torch.equal(sim.qvel[_ids(1, 3)], new_qvel)
+    with_reset = _roll(sim, targets[10:])
+
+    _fresh(sim)
+    _roll(sim, targets[:10])
+    without_reset = _roll(sim, targets[10:])
+    torch.testing.assert_close(with_reset[:, keep], without_reset[:, keep], rtol=0, atol=1e-6)
+    assert (with_reset[:, 1] - without_reset[:, 1]).abs().max() > 1e-2
+
+
+def test_set_qvel_pushes(sim):
+    _fresh(sim)
+    qvel = sim.qvel[_ids(2)].clone()
+    qvel[:, 1] = 0.5  # 0.5 m/s sideways push of the root
+    sim.set_qvel(_ids(2), qvel)
+    assert torch.equal(sim.qvel[2], qvel[0])
+    assert sim.body_lin_vel_w[2, 0, 1] == pytest.approx(0.5, abs=1e-5)
+    assert sim.body_lin_vel_w[[0, 1, 3], 0].abs().max() < 1e-6
+    sim.step(_default_targets())
+    assert sim.qpos[2, 1] > 0.005 and sim.qpos[[0, 1, 3], 1].abs().max() < 1e-4
+
+
+# --------------------------------------------------------------------------------- parity
+def test_mujoco_mjwarp_parity(sim, model):
+    """mjwarp (float32) tracks C MuJoCo from the same state under the same actions.
+
+    Both run the G1 with gains x8 from the default stance, 25 control steps (100 physics steps)
+    of random targets (default + 0.1 rad noise); max |qpos_mjwarp - qpos_mujoco| must stay below
+    PARITY_QPOS_TOL = 1e-3 (measured: 1.4e-4; float32 vs float64 rounding is the difference, and it
+    grows chaotically after ~60 steps, see PARITY_STEPS).
+    """
+    if sim.backend != "mjwarp":
+        pytest.skip("runs once, on the mjwarp fixture")
+    gen = torch.Generator().manual_seed(3)
+    targets = _default_targets() + 0.1 * torch.randn(PARITY_STEPS, N, 29, generator=gen)
+    _fresh(sim)
+    warp_traj = _roll(sim, targets)
+    ref = make_sim("mujoco", model, N, decimation=DECIMATION)
+    _fresh(ref)
+    c_traj = _roll(ref, targets)
+    err = (warp_traj - c_traj).abs().max()
+    assert err < PARITY_QPOS_TOL, f"max qpos difference {err:.2e}"
+    assert (c_traj[-1] - c_traj[0]).abs().max() > 1e-2  # the robot did move
+
+
+# --------------------------------------------------------------------------------- randomisation
+def _check_against_c(sim, model, edit, world: int, steps: int = 15):
+    """World ``world`` follows C MuJoCo on a model edited by ``edit``; the others follow the
+    unedited model. Returns (sim trajectory [T, N, 36], edited C trajectory, default C one)."""
+    gen = torch.Generator().manual_seed(4)
+    targets = _default_targets()[0] + 0.1 * torch.randn(steps, 29, generator=gen)
+    traj = _roll(sim, targets[:, None].expand(steps, N, 29).contiguous())
+    qpos, qvel = default_state(1)
+    m_default = _c_model(model)
+    m_edit = _c_model(model)
+    edit(m_edit)
+    c_default = _c_rollout(m_default, qpos[0].double(), qvel[0].double(), targets.double().numpy())
+    c_edit = _c_rollout(m_edit, qpos[0].double(), qvel[0].double(), targets.double().numpy())
+    # mujoco: the sim's gains and read-outs pass through float32 (~1e-7 differences)
+    tol = 1e-6 if sim.backend == "mujoco" else PARITY_QPOS_TOL
+    for w in range(N):
+        ref = c_edit if w == world else c_default
+        np.testing.assert_allclose(traj[:, w].double().numpy(), ref, atol=tol, err_msg=f"world {w}")
+    assert np.abs(c_edit - c_default).max() > 10 * tol  # the edit changes the physics
+    return traj
+
+
+def test_set_body_mass(sim, model):
+    """A 10 kg heavier torso in world 1: its own dynamics, and its feet carry the extra weight."""
+    _fresh(sim)
+    torso = robot.BODY_NAMES.index(robot.TORSO_BODY_NAME)
+    mass = sim.default_body_mass.clone()
+    mass[torso] += 10.0
+    sim.set_body_mass(_ids(1), mass[None])
+
+    def edit(m):
+        # the documented semantics: mass and subtree masses change, inertia stays
+        b = model.body(robot.TORSO_BODY_NAME).id
+        m.body_mass[b] += 10.0
+        while True:
+            m.body_subtreemass[b] += 10.0
+            if b == 0:
+                break
+            b = m.body_parentid[b]
+
+    _check_against_c(sim, model, edit, world=1)
+    sim.reset(ALL, *default_state(N))
+    fz = torch.zeros(N)
+    for k in range(100):  # settle 1 s, then average the vertical foot force over 1 s
+        sim.step(_default_targets())
+        if k >= 50:
+            fz += sim.foot_contact_force_w[..., 2].sum(dim=1) / 50
+    assert float(fz[1] - fz[0]) == pytest.approx(10.0 * 9.81, rel=0.03)
+
+
+def test_set_body_com(sim, model):
+    _fresh(sim)
+    pelvis = robot.BODY_NAMES.index("pelvis")
+    com = sim.default_body_com_b.clone()
+    com[pelvis, 0] += 0.05
+    sim.set_body_com(_ids(2), com[None])
+
+    def edit(m):
+        m.body_ipos[model.body("pelvis").id, 0] += 0.05
+
+    _check_against_c(sim, model, edit, world=2)
+
+
+def test_set_actuator_gains(sim, model):
+    _fresh(sim)
+    kp = STIFF * sim.default_kp.clone() * 0.5
+    kd = STIFF * sim.default_kd.clone() * 2.0
+    sim.set_actuator_gains(_ids(3), kp[None], kd[None])
+
+    def edit(m):
+        m.actuator_gainprm[:, 0] *= 0.5
+        m.actuator_biasprm[:, 1] *= 0.5
+        m.actuator_biasprm[:, 2] *= 2.0
+
+    _check_against_c(sim, model, edit, world=3)
+
+
+def test_set_friction(sim, model):
+    """Near-frictionless ground in world 0 under a sideways push: the feet slide."""
+    _fresh(sim)
+    sim.set_friction(_ids(0), torch.tensor([0.02]))
+    qvel = torch.zeros(N, 35)
+    qvel[:, 1] = 0.4
+    sim.set_qvel(ALL, qvel)
+    foot = robot.BODY_NAMES.index(robot.FEET_BODY_NAMES[0])
+    y0 = sim.body_pos_w[:, foot, 1].clone()
+    for _ in range(10):
+        sim.step(_default_targets())
+    slide = (sim.body_pos_w[:, foot, 1] - y0).abs()
+    assert slide[0] > 0.04 and slide[0] > 4 * slide[1:].max(), slide  # measured 0.072 vs 0.007
+    torch.testing.assert_close(sim.qpos[2], sim.qpos[1], rtol=0, atol=1e-6)
+
+
+def test_set_friction_matches_c(sim, model):
+    _fresh(sim)
+    sim.set_friction(_ids(1), torch.tensor([0.3]))
+
+    def edit(m):
+        m.geom_friction[:, 0] = 0.3
+
+    # slip at friction 0.3 is sensitive to float32 rounding: 10 steps (measured 15 steps: 1.7e-2)
+    _check_against_c(sim, model, edit, world=1, steps=10)
+
+
+# --------------------------------------------------------------------------------- bad input
+def test_bad_inputs_raise(sim):
+    _fresh(sim)
+    with pytest.raises(ValueError, match=r"shape \(4, 28\)"):
+        sim.step(torch.zeros(N, 28))
+    with pytest.raises(TypeError, match="float32"):
+        sim.step(torch.zeros(N, 29, dtype=torch.float64))
+    with pytest.raises(ValueError, match="meta"):
+        sim.step(torch.zeros(N, 29, device="meta"))
+    with pytest.raises(TypeError, match="torch.Tensor"):
+        sim.step(np.zeros((N, 29), dtype=np.float32))
+    qpos, qvel = default_state(1)
+    with pytest.raises(ValueError, match="out of range"):
+        sim.reset(_ids(N), qpos, qvel)
+    with pytest.raises(ValueError, match="out of range"):
+        sim.reset(_ids(-1), qpos, qvel)
+    with pytest.raises(TypeError, match="torch.long"):
+        sim.reset(torch.tensor([0], dtype=torch.int32), qpos, qvel)
+    with pytest.raises(ValueError, match="duplicates"):
+        sim.reset(_ids(0, 0), qpos.repeat(2, 1), qvel.repeat(2, 1))
+    with pytest.raises(ValueError, match=r"qvel has shape \(1, 36\)"):
+        sim.reset(_ids(0), qpos, torch.zeros(1, 36))
+    with pytest.raises(ValueError, match="mass"):
+        sim.set_body_mass(_ids(0), torch.zeros(1, robot.NUM_BODIES))
+    with pytest.raises(ValueError, match="friction"):
+        sim.set_friction(_ids(0), torch.tensor([-1.0]))
