@@ -12,6 +12,7 @@ import sys
 
 SUBCOMMANDS: dict[str, str] = {
     "sim": "raw batched physics throughput of pgmt.sim (physics and env steps/s)",
+    "env": "TrackingEnv env-steps/s (observations and rewards) against the raw simulator",
 }
 
 

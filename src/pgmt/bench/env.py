@@ -6,7 +6,9 @@ on a shared machine hit both alike; each side's fastest block counts. The env si
 ``step_and_maybe_reset`` with observations, rewards, terminations and auto-resets (zero
 actions: the default pose; ``--gain-scale 8`` keeps the G1 standing, as in ``bench sim``); the
 raw side is ``sim.step`` plus every read-out. ``ratio`` = env time / raw time per step, from
-process CPU time (robust to other load on a shared machine); ``wall_ratio`` from wall time.
+process CPU time (robust to other load on a shared machine); ``wall_ratio`` from wall time;
+``overhead_ratio`` = env time / the env's own ``sim.step`` time (its worlds' physics may cost
+more than the raw side's: fallen robots make more contacts).
 By default both sides run single-threaded (``--nthread 1``, one torch thread), so CPU time and
 wall time measure the same work; ``--nthread 0`` uses every core for the physics.
 """
@@ -83,17 +85,34 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
                                args.gain_scale * sim.default_kd.repeat(n, 1))  # fmt: skip
     td = env.reset()
     raw.reset(ids, env.sim.qpos.clone(), env.sim.qvel.clone())
+    # the env's own physics time, to separate its overhead from physics that got dearer (fallen
+    # robots have more contacts than the raw side's standing ones)
+    physics = {"cpu": 0.0}
+    sim_step = env.sim.step
+
+    cuda = env.device.type == "cuda"
+    clock = time.perf_counter if cuda else time.process_time  # GPU: synchronised wall time
+
+    def timed_step(targets: torch.Tensor) -> None:
+        _sync(env.device)
+        c0 = clock()
+        sim_step(targets)
+        _sync(env.device)
+        physics["cpu"] += clock() - c0
+
+    env.sim.step = timed_step
     action = torch.zeros(n, 29, device=env.device)
     targets = env._default_q.expand(n, -1).contiguous()
 
-    def env_block(steps: int) -> tuple[float, float]:
+    def env_block(steps: int) -> tuple[float, float, float]:
         nonlocal td
+        physics["cpu"] = 0.0
         t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(steps):
             td["action"] = action
             _, td = env.step_and_maybe_reset(td)
         _sync(env.device)
-        return time.perf_counter() - t0, time.process_time() - c0
+        return time.perf_counter() - t0, time.process_time() - c0, physics["cpu"]
 
     def raw_block(steps: int) -> tuple[float, float]:
         t0, c0 = time.perf_counter(), time.process_time()
@@ -114,6 +133,11 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
     stats = env.episode_stats()
     we, wr = min(t[0] for t in t_env), min(t[0] for t in t_raw)  # wall
     te, tr = min(t[1] for t in t_env), min(t[1] for t in t_raw)  # CPU
+    k = 0 if cuda else 1  # GPU: wall time (CPU time does not see the device's work)
+    best = min(t_env, key=lambda t: t[k])
+    own_physics = best[2]  # the env's sim.step time in its fastest block
+    if cuda:
+        te, tr = we, wr
     return {
         "benchmark": "env",
         "backend": args.backend,
@@ -129,6 +153,8 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
         "sim_env_steps_per_s": n * args.steps / tr,
         "ratio": te / tr,
         "wall_ratio": we / wr,
+        "overhead_ratio": te / own_physics,
+        "env_physics_ms_per_step": 1e3 * own_physics / args.steps,
         "env_ms_per_step": 1e3 * te / args.steps,
         "sim_ms_per_step": 1e3 * tr / args.steps,
         "nthread": args.nthread,
@@ -136,7 +162,7 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
         "resets_per_step": stats.get("episode/count", 0.0) / (args.repeats * args.steps),
         "machine": machine_name(args.device),
         "torch_threads": torch.get_num_threads(),
-        "timing": "process CPU time, fastest block of each side",
+        "timing": ("wall time" if cuda else "process CPU time") + ", fastest block of each side",
     }
 
 

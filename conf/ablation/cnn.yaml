@@ -1,0 +1,8 @@
+# @package _global_
+# PGMT-CNN: a CNN over the whole elevation map gives a 2x2 grid of terrain tokens.
+row: cnn
+stage: inject
+evaluate: true
+model:
+  terrain:
+    encoder: cnn

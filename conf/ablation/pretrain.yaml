@@ -1,0 +1,6 @@
+# @package _global_
+# PGMT-Pretrain: stage 1 only (flat ground, no elevation input, split 3-head critic,
+# recovery curriculum, adaptive sampling), evaluated on the terrain protocol.
+row: pretrain
+stage: pretrain
+evaluate: true

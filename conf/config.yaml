@@ -1,0 +1,19 @@
+# pgmt's root config. Every default value lives in the subpackages' config dataclasses
+# (stored as `pgmt_defaults` by pgmt.run); this file and the groups below only compose.
+#   python -m pgmt.run                       stage-1 training on the built-in motions
+#   python -m pgmt.run +ablation=cnn         one paper row, end to end
+#   python -m pgmt.run train=smoke ...       one tiny iteration (CPU smoke test)
+#   python -m pgmt.run task=eval checkpoint=PATH
+defaults:
+  - pgmt_defaults
+  - train: default
+  - _self_
+
+hydra:
+  run:
+    dir: runs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${oc.select:row,main}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}_${oc.select:row,main}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

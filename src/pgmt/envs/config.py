@@ -1,0 +1,243 @@
+"""Configuration dataclasses of the tracking environment (one docstring line per field, with unit).
+
+Defaults follow the PGMT reward table (weights, groups) and, where the paper is silent, the
+BeyondMimic / mjlab G1 tracking task (kernel widths, termination thresholds); every such choice
+is named in the docstring of the term that reads it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+STAGES = ("pretrain", "inject")
+REWARD_GROUPS_PRETRAIN = ("upper", "lower", "aux")
+REWARD_GROUPS_INJECT = ("upper", "lower", "terrain", "aux")
+
+
+@dataclass
+class RewardTermConfig:
+    """One reward term: its weight, its group and the keyword parameters of its function."""
+
+    weight: float
+    """Multiplier of the term's value (the paper's table); 0 disables the term (not computed)."""
+    group: str
+    """Reward group (critic head): ``upper``, ``lower``, ``terrain`` or ``aux``."""
+    params: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments of the term function (kernel widths, thresholds; units in its docstring)."""
+
+
+def _t(weight: float, group: str, **params: Any) -> RewardTermConfig:
+    return RewardTermConfig(weight=weight, group=group, params=dict(params))
+
+
+def default_reward_terms() -> dict[str, RewardTermConfig]:
+    """The paper's reward table: name -> (weight, group, params)."""
+    return {
+        # upper body (both stages)
+        "upper_link_pos": _t(1.0, "upper", std=0.3),
+        "upper_link_ori": _t(1.0, "upper", std=0.4),
+        "upper_link_lin_vel": _t(0.5, "upper", std=1.0),
+        "upper_link_ang_vel": _t(0.5, "upper", std=3.14),
+        "upper_joint_pos": _t(1.0, "upper", std=0.5),
+        "upper_joint_vel": _t(0.5, "upper", std=5.0),
+        # lower body (TA = terrain-aware relaxation applies)
+        "lower_ta_link_pos": _t(0.5, "lower", std=0.3),
+        "lower_ta_link_ori": _t(2.0, "lower", std=0.4),
+        "lower_link_lin_vel": _t(0.5, "lower", std=1.0),
+        "lower_link_ang_vel": _t(0.5, "lower", std=3.14),
+        "lower_ta_joint_pos": _t(0.5, "lower", std=0.5),
+        "lower_joint_vel": _t(0.5, "lower", std=5.0),
+        # auxiliary
+        "root_ori": _t(0.5, "aux", std=0.4),
+        "corrected_root_vel": _t(2.0, "aux", std=0.5),
+        "floating_anchor_pos": _t(1.0, "aux", std=0.3),
+        "recovery_upward_vel": _t(12.5, "aux", max_speed=1.0, height_margin=0.1),
+        "pelvis_vertical_acc": _t(-1e-3, "aux"),
+        "ee_acc_mismatch": _t(-1e-3, "aux"),
+        "action_rate": _t(-0.05, "aux"),
+        "joint_limit": _t(-15.0, "aux"),
+        "undesired_contact": _t(-0.1, "aux", clearance=0.05),
+        "head_torso_impact": _t(-1e-5, "aux", clearance=0.15, mass=15.0),
+        # terrain contact (stage 2 only)
+        "touchdown_quality": _t(10.0, "terrain", std=0.05),
+        "ref_contact_match": _t(1.5, "terrain"),
+        "slip": _t(-1.0, "terrain"),
+        "stumble": _t(-20.0, "terrain", ratio=2.0),
+        "contact_switching": _t(-30.0, "terrain", min_phase_s=0.1),
+        "contact_force": _t(-1e-6, "terrain", max_force=400.0),
+    }
+
+
+@dataclass
+class RewardConfig:
+    """All reward terms and how they are combined."""
+
+    terms: dict[str, RewardTermConfig] = field(default_factory=default_reward_terms)
+    """Term name -> weight/group/params; names are those of ``pgmt.envs.rewards.REWARD_TERMS``."""
+    scale_by_dt: bool = True
+    """Multiply every weighted term by the control step (s), the mjlab/BeyondMimic convention."""
+    contact_force_threshold: float = 5.0
+    """Foot contact when the contact force norm exceeds this (N)."""
+    touchdown_probe_half_extent: tuple[float, float] = (0.10, 0.04)
+    """Half length, half width (m) of the foot patch whose height spread rates a touchdown."""
+
+
+@dataclass
+class RelaxationConfig:
+    """Terrain-aware relaxation ê = max(0, e − α·χ(family)·τ(level)) on the lower-body TA terms."""
+
+    families: tuple[str, ...] = ("slopes", "stairs", "boxes")
+    """Terrain families where χ = 1 (elsewhere 0)."""
+    tau_per_level: dict[str, float] = field(
+        default_factory=lambda: {"link_pos": 0.01, "link_ori": 0.03, "joint_pos": 0.03}
+    )
+    """Slope of τ(level) per objective (m per level for link_pos, rad per level otherwise)."""
+    tau_max: dict[str, float] = field(
+        default_factory=lambda: {"link_pos": 0.08, "link_ori": 0.25, "joint_pos": 0.25}
+    )
+    """Saturation of τ(level) per objective (m or rad)."""
+    alpha: dict[str, float | tuple[float, ...]] = field(
+        default_factory=lambda: {"link_pos": 1.0, "link_ori": 1.0, "joint_pos": 1.0}
+    )
+    """α per objective: a scalar for every element or one value per lower-body link/joint (≥ 0)."""
+
+
+@dataclass
+class PositionCorrectionConfig:
+    """Global position correction ṽ = v + clip(g(‖v‖)·λ_pos·e_xy, ±v̄)."""
+
+    lambda_pos: float = 1.0
+    """Gain λ_pos (1/s); 0 recovers pure velocity tracking."""
+    max_correction: float = 0.5
+    """Component-wise clip v̄ of the correction (m/s)."""
+    gate_speed: float = 0.3
+    """Speed scale v₀ of the gate g(s) = tanh(s / v₀) (m/s): 0 at rest, → 1 when moving."""
+
+
+@dataclass
+class TerminationConfig:
+    """Tracking-failure thresholds, their terrain-level delays, and the horizon."""
+
+    anchor_height: float = 0.25
+    """Terminate when |terrain-relative anchor height − reference height| exceeds this (m)."""
+    anchor_ori: float = 0.8
+    """Terminate when the z components of gravity in the anchor frame differ by more than this."""
+    ee_height: float = 0.25
+    """Terminate when an end effector's terrain-relative height error exceeds this (m)."""
+    delay_base_steps: int = 0
+    """A failure must persist more than this many control steps at level 0 before terminating."""
+    delay_per_level_steps: float = 1.0
+    """Extra persistence (control steps) per terrain level (stage 2 only; 0 in stage 1)."""
+    delay_max_steps: int = 10
+    """Saturation of the persistence delay (control steps)."""
+    horizon_s: float = 10.0
+    """Episode time-out (s) -> truncation; the evaluation protocol uses 30 s."""
+    end_of_clip: str = "truncate"
+    """At the clip's last frame: ``truncate`` the episode, or ``hold`` the last frame to the horizon."""
+    recovery_grace_s: float = 4.0
+    """Failure terminations are off this long (s) after a start from the recovery pool."""
+
+
+@dataclass
+class RandomizationConfig:
+    """Per-episode domain randomisation; every draw derives from the episode seed."""
+
+    enabled: bool = True
+    """Master switch (False: nominal dynamics, no noise, no delay, no pushes)."""
+    friction: tuple[float, float] = (0.3, 1.6)
+    """Uniform range of the sliding friction coefficient of the ground contact (-)."""
+    mass_scale: tuple[float, float] = (0.9, 1.1)
+    """Uniform range of the per-link mass multiplier (-)."""
+    com_offset: float = 0.02
+    """Half range of the uniform torso/pelvis centre-of-mass offset per axis (m)."""
+    com_bodies: tuple[str, ...] = ("pelvis", "torso_link")
+    """Bodies whose centre of mass is perturbed."""
+    push_interval_s: tuple[float, float] = (1.0, 3.0)
+    """Uniform range of the time between pushes (s)."""
+    push_vel_xy: float = 0.5
+    """Half range of the uniform planar root velocity change of a push (m/s)."""
+    push_vel_z: float = 0.2
+    """Half range of the uniform vertical root velocity change of a push (m/s)."""
+    action_delay_steps: tuple[int, int] = (0, 2)
+    """Inclusive range of the per-episode actuator delay (control steps)."""
+    obs_noise: dict[str, float] = field(
+        default_factory=lambda: {
+            "anchor_ori": 0.05,
+            "ang_vel": 0.2,
+            "joint_pos": 0.01,
+            "joint_vel": 0.5,
+        }
+    )
+    """Half range of uniform observation noise per part (6-D rotation units, rad/s, rad, rad/s)."""
+    encoder_bias: float = 0.01
+    """Half range of the per-episode constant joint encoder bias (rad)."""
+    init_joint_pos: float = 0.05
+    """Half range of the initial joint position perturbation (rad)."""
+    init_root_pos_xy: float = 0.05
+    """Half range of the initial planar root position perturbation (m)."""
+    init_root_yaw: float = 0.1
+    """Half range of the initial heading perturbation (rad)."""
+    init_root_vel: float = 0.1
+    """Half range of the initial root linear and angular velocity perturbation (m/s, rad/s)."""
+
+
+@dataclass
+class RecoveryConfig:
+    """Recovery curriculum: starts from an offline pool of post-fall states."""
+
+    enabled: bool = True
+    """Use the pool (needs ``pool_path``); the fraction below schedules how often."""
+    pool_path: str | None = None
+    """npz file with ``qpos [P, 36]`` and ``qvel [P, 35]`` (``python -m pgmt.envs recovery-pool``)."""
+    max_fraction: float = 0.2
+    """Largest share of episodes started from the pool (-)."""
+    survival_start: float = 0.5
+    """Measured survival (mean episode length / horizon) where the share starts to grow (-)."""
+    survival_full: float = 0.9
+    """Survival at which the share reaches ``max_fraction`` (-)."""
+    ema: float = 0.05
+    """Smoothing factor of the measured survival per finished-episode batch (-)."""
+
+
+@dataclass
+class EnvConfig:
+    """The tracking environment."""
+
+    stage: str = "pretrain"
+    """``pretrain`` (flat, 3 groups, recovery + adaptive sampling) or ``inject`` (terrain)."""
+    num_envs: int = 64
+    """Number of parallel worlds N."""
+    backend: str = "mujoco"
+    """Simulator backend: ``mujoco`` or ``mjwarp``."""
+    device: str = "cpu"
+    """Torch device of the simulator and every env tensor."""
+    decimation: int = 4
+    """Physics substeps per control step."""
+    num_future: int = 5
+    """K future reference frames at offsets 2^k − 1 (k < K): 0, 1, 3, 7, 15 frames (0–0.3 s)."""
+    history_len: int = 10
+    """Frames of proprioception history H_t."""
+    seed: int = 0
+    """Base seed of training episode seeds, samplers and curricula."""
+    adaptive_sampling: bool = True
+    """Sample clips/start frames by failure (``AdaptiveSampler``); else uniform."""
+    rewards: RewardConfig = field(default_factory=RewardConfig)
+    relaxation: RelaxationConfig = field(default_factory=RelaxationConfig)
+    position_correction: PositionCorrectionConfig = field(default_factory=PositionCorrectionConfig)
+    terminations: TerminationConfig = field(default_factory=TerminationConfig)
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
+
+    def __post_init__(self) -> None:
+        if self.stage not in STAGES:
+            raise ValueError(f"EnvConfig.stage={self.stage!r}; use one of {STAGES}")
+        if self.num_future < 1:
+            raise ValueError(f"EnvConfig.num_future={self.num_future}; use K >= 1")
+        if self.num_envs < 1:
+            raise ValueError(f"EnvConfig.num_envs={self.num_envs}; use N >= 1")
+
+    @property
+    def reward_groups(self) -> tuple[str, ...]:
+        """Group names in column order of the ``[N, G]`` reward."""
+        return REWARD_GROUPS_PRETRAIN if self.stage == "pretrain" else REWARD_GROUPS_INJECT

@@ -1,0 +1,211 @@
+"""The robot and reference tensors one control step of the tracking terms reads.
+
+``TrackingState`` bundles raw read-outs (robot from the simulator, reference from the motion
+library, already moved into the episode's world placement) and computes the shared derived
+quantities once, lazily (``functools.cached_property``), so a reward term is a few lines.
+
+Root-centric tracking (decision): the reference bodies are *re-anchored* to the robot: each
+reference body's offset from the reference anchor is rotated by the heading difference
+``yaw(robot anchor) − yaw(reference anchor)`` and added to the robot anchor's position (all
+three axes). Reference body orientations and velocities get the same heading rotation. Body
+errors therefore measure posture relative to the anchor, independent of global position and
+heading (the BeyondMimic construction, but re-anchoring height too, so body errors do not
+change when the whole robot stands higher on a step; the anchor's own height is the
+floating-anchor term's job). Tilt is not removed: a leaning robot shows it in every body.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import torch
+from torch import Tensor
+
+from pgmt import rotations as R
+
+
+@dataclass(frozen=True, eq=False)
+class BodyLayout:
+    """Index tensors and per-joint constants of the robot, on the env's device.
+
+    Body indices refer to the ``[N, B, ...]`` body axis, joint indices to the ``[N, J]`` axis.
+    """
+
+    anchor: int
+    """Body index of the root anchor (the pelvis)."""
+    upper_bodies: Tensor
+    """[Bu] long: upper-body links."""
+    lower_bodies: Tensor
+    """[Bl] long: lower-body links."""
+    upper_joints: Tensor
+    """[Ju] long: upper-body joints."""
+    lower_joints: Tensor
+    """[Jl] long: lower-body joints."""
+    feet: Tensor
+    """[F] long: foot bodies in the order of the simulator's foot contact forces (left, right)."""
+    end_effectors: Tensor
+    """[E] long: end-effector bodies (ankles/feet and wrists/hands)."""
+    undesired_contact_bodies: Tensor
+    """[U] long: bodies that should not touch the ground."""
+    impact_bodies: Tensor
+    """[I] long: head/torso bodies whose ground impacts are penalised."""
+    joint_limits: Tensor
+    """[J, 2] soft joint position limits (rad): lower, upper."""
+    default_joint_pos: Tensor
+    """[J] default joint positions (rad)."""
+
+
+@dataclass(eq=False)
+class TrackingState:
+    """One step's robot and reference read-outs (world frame unless the name says ``_b``/``_h``).
+
+    ``_h`` = the heading frame of the reference anchor (z up, x along the anchor's yaw).
+    """
+
+    layout: BodyLayout
+    dt: float
+    """Control step (s)."""
+    # robot
+    body_pos_w: Tensor  # [N, B, 3]
+    body_quat_w: Tensor  # [N, B, 4]
+    body_lin_vel_w: Tensor  # [N, B, 3]
+    body_ang_vel_w: Tensor  # [N, B, 3]
+    joint_pos: Tensor  # [N, J]
+    joint_vel: Tensor  # [N, J]
+    # reference (already placed in this episode's world frame)
+    ref_body_pos_w: Tensor  # [N, B, 3]
+    ref_body_quat_w: Tensor  # [N, B, 4]
+    ref_body_lin_vel_w: Tensor  # [N, B, 3]
+    ref_body_ang_vel_w: Tensor  # [N, B, 3]
+    ref_joint_pos: Tensor  # [N, J]
+    ref_joint_vel: Tensor  # [N, J]
+    # control
+    action: Tensor  # [N, J] policy output this step
+    prev_action: Tensor  # [N, J] policy output the step before
+    # optional pieces (defaults: flat ground, no contacts data, not recovering)
+    ground_height: Tensor | None = None  # [N, B] terrain height under each body origin (m)
+    foot_force_w: Tensor | None = None  # [N, F, 3] contact force on each foot (N)
+    foot_contact: Tensor | None = None  # [N, F] bool, this step
+    prev_foot_contact: Tensor | None = None  # [N, F] bool, previous step
+    prev_phase_time: Tensor | None = None  # [N, F] duration (s) of each foot's phase before now
+    touchdown_spread: Tensor | None = None  # [N, F] terrain height spread under each foot (m)
+    ref_contacts: Tensor | None = None  # [N, F] bool reference foot contacts
+    prev_anchor_lin_vel_w: Tensor | None = None  # [N, 3] robot anchor velocity last step
+    prev_ee_lin_vel_w: Tensor | None = None  # [N, E, 3] robot end-effector velocity last step
+    prev_ref_ee_lin_vel_w: Tensor | None = None  # [N, E, 3] reference ee velocity last step
+    corrected_vel_xy_w: Tensor | None = None  # [N, 2] corrected planar anchor velocity target
+    relax_shift: dict[str, Tensor] = field(default_factory=dict)  # name -> [N, E] α·χ·τ
+    recovering: Tensor | None = None  # [N] bool
+
+    # ---- anchors -----------------------------------------------------------------------------
+    @property
+    def num_envs(self) -> int:
+        return self.body_pos_w.shape[0]
+
+    @property
+    def anchor_pos_w(self) -> Tensor:  # [N, 3]
+        return self.body_pos_w[:, self.layout.anchor]
+
+    @property
+    def anchor_quat_w(self) -> Tensor:  # [N, 4]
+        return self.body_quat_w[:, self.layout.anchor]
+
+    @property
+    def ref_anchor_pos_w(self) -> Tensor:  # [N, 3]
+        return self.ref_body_pos_w[:, self.layout.anchor]
+
+    @property
+    def ref_anchor_quat_w(self) -> Tensor:  # [N, 4]
+        return self.ref_body_quat_w[:, self.layout.anchor]
+
+    @cached_property
+    def ground(self) -> Tensor:
+        """[N, B] terrain height under each body (0 on flat ground)."""
+        if self.ground_height is None:
+            return torch.zeros_like(self.body_pos_w[..., 2])
+        return self.ground_height
+
+    @cached_property
+    def heading_delta(self) -> Tensor:
+        """[N] yaw (rad) taking the reference anchor's heading to the robot anchor's."""
+        return R.yaw_from_quat(self.anchor_quat_w) - R.yaw_from_quat(self.ref_anchor_quat_w)
+
+    @cached_property
+    def _heading_cs(self) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        d = self.heading_delta
+        return torch.cos(d), torch.sin(d), torch.cos(0.5 * d), torch.sin(0.5 * d)
+
+    def rotate_heading(self, v_w: Tensor) -> Tensor:
+        """Turn reference vectors ``v_w [N, ..., 3]`` by the heading difference (about z)."""
+        c, s, _, _ = self._heading_cs
+        return R.rotate_about_z(v_w, c, s)
+
+    @property
+    def heading_delta_quat(self) -> Tensor:
+        """[N, 1, 4] the heading difference as a quaternion (yaw about z)."""
+        return R.quat_from_yaw(self.heading_delta).unsqueeze(1)
+
+    # ---- re-anchored reference (root-centric) ------------------------------------------------
+    @cached_property
+    def ref_body_pos_anchored_w(self) -> Tensor:
+        """[N, B, 3] reference bodies re-anchored to the robot anchor's position and heading."""
+        offset = self.ref_body_pos_w - self.ref_anchor_pos_w.unsqueeze(1)
+        return self.anchor_pos_w.unsqueeze(1) + self.rotate_heading(offset)
+
+    @cached_property
+    def ref_body_quat_anchored_w(self) -> Tensor:
+        """[N, B, 4] reference body orientations turned by the heading difference."""
+        _, _, ch, sh = self._heading_cs
+        return R.quat_mul_yaw(ch, sh, self.ref_body_quat_w)
+
+    @cached_property
+    def ref_body_lin_vel_anchored_w(self) -> Tensor:
+        """[N, B, 3] reference body linear velocities turned by the heading difference."""
+        return self.rotate_heading(self.ref_body_lin_vel_w)
+
+    @cached_property
+    def ref_body_ang_vel_anchored_w(self) -> Tensor:
+        """[N, B, 3] reference body angular velocities turned by the heading difference."""
+        return self.rotate_heading(self.ref_body_ang_vel_w)
+
+    # ---- per-body errors ---------------------------------------------------------------------
+    @cached_property
+    def body_pos_err(self) -> Tensor:
+        """[N, B] distance (m) of each body from its re-anchored reference."""
+        return (self.body_pos_w - self.ref_body_pos_anchored_w).norm(dim=-1)
+
+    @cached_property
+    def body_ori_err(self) -> Tensor:
+        """[N, B] geodesic angle (rad) between each body and its re-anchored reference."""
+        return R.quat_angle_between(self.body_quat_w, self.ref_body_quat_anchored_w)
+
+    @cached_property
+    def body_lin_vel_err_sq(self) -> Tensor:
+        """[N, B] squared linear velocity error ((m/s)²) per body."""
+        return (self.body_lin_vel_w - self.ref_body_lin_vel_anchored_w).square().sum(-1)
+
+    @cached_property
+    def body_ang_vel_err_sq(self) -> Tensor:
+        """[N, B] squared angular velocity error ((rad/s)²) per body."""
+        return (self.body_ang_vel_w - self.ref_body_ang_vel_anchored_w).square().sum(-1)
+
+    @cached_property
+    def joint_pos_err(self) -> Tensor:
+        """[N, J] absolute joint position error (rad)."""
+        return (self.joint_pos - self.ref_joint_pos).abs()
+
+    @cached_property
+    def joint_vel_err_sq(self) -> Tensor:
+        """[N, J] squared joint velocity error ((rad/s)²)."""
+        return (self.joint_vel - self.ref_joint_vel).square()
+
+    @cached_property
+    def anchor_height_rel(self) -> Tensor:
+        """[N] robot anchor height above the terrain under it (m)."""
+        return self.anchor_pos_w[:, 2] - self.ground[:, self.layout.anchor]
+
+    @cached_property
+    def body_height_rel(self) -> Tensor:
+        """[N, B] height (m) of each body origin above the terrain under it."""
+        return self.body_pos_w[..., 2] - self.ground

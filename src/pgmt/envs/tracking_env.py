@@ -1,0 +1,721 @@
+"""``TrackingEnv``: the PGMT motion-tracking task as a batched TorchRL ``EnvBase``.
+
+One env = ``N`` worlds of a ``pgmt.sim.BatchedSim``; every per-env quantity is a tensor on the
+simulator's device. Resets happen inside ``_step`` (TorchRL native auto-reset, the instance
+flag ``_torchrl_native_autoreset = True``): ``("next", obs)`` of a finished env holds the first
+observation of its new episode, which ``step_and_maybe_reset`` moves to the root and replaces
+by NaN in the ``next`` copy; the last observation of an episode is therefore not returned (the
+trainer bootstraps truncations from V(s_t)). ``done``/``terminated``/``truncated`` keep their
+meaning: a tracking failure terminates, the horizon and the clip's end truncate. Rewards are
+``[N, G]``, one column per ``env.reward_groups``.
+
+Episode = (clip id, start frame, terrain tile, episode seed). Every random draw of an episode
+(randomisation, pushes, noise, delay, recovery start) is a counter hash of (episode seed, step,
+purpose), see ``pgmt.envs.randomization``; evaluation passes specs via ``set_episode_specs``.
+
+Step order: action → delay ring → PD targets → physics → pushes → read-outs → rewards →
+terminations/truncations → bookkeeping → resets of finished envs → observations.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torch import Tensor
+from torchrl.data import Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from pgmt import robot
+from pgmt import rotations as R
+from pgmt.envs import observations as ob
+from pgmt.envs import randomization as rnd
+from pgmt.envs import relaxation as rx
+from pgmt.envs import terminations as tm
+from pgmt.envs.config import EnvConfig
+from pgmt.envs.ground import GroundGrid
+from pgmt.envs.layout import g1_layout
+from pgmt.envs.recovery import RecoveryPool, RecoverySchedule
+from pgmt.envs.reference import ReferenceReader
+from pgmt.envs.rewards import RewardManager
+from pgmt.envs.state import TrackingState
+
+TERRAIN_FAMILIES = ("flat", "slopes", "stairs", "boxes", "rough")
+_NO_SPEC = -1
+
+
+class TrackingEnv(EnvBase):
+    """Batched G1 motion tracking over ``pgmt.sim`` (either backend), stage 1 or 2.
+
+    Args:
+        cfg: the env config (stage, N, backend, device, rewards, ...).
+        motions: a ``pgmt.motion.MotionLibrary`` on ``cfg.device``.
+        sim: an existing ``BatchedSim`` of ``cfg.num_envs`` worlds (built from the scene if None).
+        terrain: a ``pgmt.terrain.Terrain`` (stage ``inject``; None = flat ground).
+        sampler: an ``AdaptiveSampler`` (None: built when ``cfg.adaptive_sampling``; uniform
+            sampling otherwise).
+        curriculum, elevation: ``TerrainCurriculum`` / ``ElevationMap`` (stage ``inject``).
+        recovery_pool: a ``RecoveryPool`` (None: loaded from ``cfg.recovery.pool_path`` if set).
+    """
+
+    _torchrl_native_autoreset = True
+    batch_locked = True
+
+    def __init__(
+        self,
+        cfg: EnvConfig,
+        motions,
+        sim=None,
+        terrain=None,
+        sampler=None,
+        curriculum=None,
+        elevation=None,
+        recovery_pool: RecoveryPool | None = None,
+    ) -> None:
+        device = torch.device(cfg.device)
+        n = cfg.num_envs
+        super().__init__(device=device, batch_size=torch.Size([n]))
+        self.__dict__["_torchrl_native_autoreset"] = True
+        self.cfg = cfg
+        self.motions = motions
+        self.stage = cfg.stage
+        self.inject = cfg.stage == "inject"
+        if sim is None:
+            from pgmt.sim import build_scene, make_sim
+
+            sim = make_sim(cfg.backend, build_scene(terrain), n, device=device,
+                           decimation=cfg.decimation)  # fmt: skip
+        if sim.num_worlds != n or sim.device != device:
+            raise ValueError(
+                f"sim has {sim.num_worlds} worlds on {sim.device}; the env config asks for "
+                f"{n} on {device}: build the sim with the same num_worlds and device"
+            )
+        self.sim = sim
+        self.dt = float(sim.control_dt)
+        self.frame_ratio = self.dt * float(motions.fps)  # motion frames per control step
+        self.reference = ReferenceReader(motions, cfg.num_future, self.frame_ratio)
+        self.integer_frames = self.reference.integer
+        # stage 1 tracks pure velocity; position correction is a stage-2 feature
+        self._pos_corr = (
+            cfg.position_correction if self.inject else rx.PositionCorrectionConfig(lambda_pos=0.0)
+        )
+        self.layout = g1_layout(sim.model, device)
+        self.reward_groups = cfg.reward_groups
+        self.rewards = None  # built below, once it is known whether recovery starts exist
+        self.num_future = cfg.num_future
+        self.horizon_steps = int(round(cfg.terminations.horizon_s / self.dt))
+        self.grace_steps = int(round(cfg.terminations.recovery_grace_s / self.dt))
+        if cfg.terminations.end_of_clip not in ("truncate", "hold"):
+            raise ValueError(
+                f"TerminationConfig.end_of_clip={cfg.terminations.end_of_clip!r}; "
+                "use 'truncate' or 'hold'"
+            )
+        f32 = dict(dtype=torch.float32, device=device)
+        self._action_scale = torch.tensor(np.array(robot.ACTION_SCALE), **f32)
+        self._default_q = self.layout.default_joint_pos
+        self._com_ids = torch.as_tensor(
+            [list(robot.BODY_NAMES).index(b) for b in cfg.randomization.com_bodies],
+            dtype=torch.long, device=device,
+        )  # fmt: skip
+        rz = cfg.randomization.obs_noise
+        self._noise_scale = torch.cat([
+            torch.full((6,), rz["anchor_ori"]), torch.full((3,), rz["ang_vel"]),
+            torch.full((29,), rz["joint_pos"]), torch.full((29,), rz["joint_vel"]),
+        ]).to(device)  # fmt: skip
+
+        # terrain (stage 2) -------------------------------------------------------------------
+        self.terrain = terrain
+        self.ground = GroundGrid.from_terrain(terrain, device) if terrain is not None else None
+        self.curriculum = curriculum
+        self.elevation = elevation
+        if self.inject and terrain is not None:  # defaults when the caller passes none
+            from pgmt.terrain.config import CurriculumConfig, ElevationConfig
+
+            if self.curriculum is None:
+                from pgmt.terrain.curriculum import TerrainCurriculum
+
+                self.curriculum = TerrainCurriculum(
+                    terrain, CurriculumConfig(), n, device, seed=cfg.seed
+                )
+            if self.elevation is None:
+                from pgmt.terrain.elevation import ElevationMap
+
+                self.elevation = ElevationMap(terrain, ElevationConfig(), n, device, seed=cfg.seed)
+        self._compat_table = None
+        if self.curriculum is not None and hasattr(self.curriculum, "max_level_table"):
+            self._compat_table = self.curriculum.max_level_table(motions.tag_names)  # [T, F]
+        self.relaxation = (
+            rx.Relaxation(
+                cfg.relaxation, TERRAIN_FAMILIES,
+                {"link_pos": self.layout.lower_bodies.numel(),
+                 "link_ori": self.layout.lower_bodies.numel(),
+                 "joint_pos": self.layout.lower_joints.numel()}, device,
+            )
+            if self.inject else None
+        )  # fmt: skip
+
+        # sampling, recovery -----------------------------------------------------------------
+        self._seed = int(cfg.seed)  # base of training episode seeds (``set_seed`` changes it)
+        self._gen = torch.Generator(device=device)
+        self._gen.manual_seed(cfg.seed)
+        if sampler is None and cfg.adaptive_sampling:
+            from pgmt.motion.sampler import AdaptiveSampler
+
+            sampler = AdaptiveSampler(motions.num_frames, motions.fps, device=device)
+        self.sampler = sampler
+        if recovery_pool is None and cfg.recovery.enabled and cfg.recovery.pool_path:
+            recovery_pool = RecoveryPool.load(cfg.recovery.pool_path, device)
+        self.recovery_pool = recovery_pool if cfg.recovery.enabled else None
+        self.recovery = RecoverySchedule(cfg.recovery, device)
+        # without a pool no env is ever recovering: the upward-velocity term is identically 0
+        skip = () if self.recovery_pool is not None else ("recovery_upward_vel",)
+        self.rewards = RewardManager(cfg.rewards, self.reward_groups, self.dt, skip=skip)
+
+        # per-env state ----------------------------------------------------------------------
+        lg = dict(dtype=torch.long, device=device)
+        j, e, nf = robot.NUM_JOINTS, self.layout.end_effectors.numel(), 2
+        self.clip_id = torch.zeros(n, **lg)
+        self.start_frame = torch.zeros(n, **lg)
+        self.step_count = torch.zeros(n, **lg)
+        self.episode_seed = torch.zeros(n, **lg)
+        self.episode_index = torch.zeros(n, **lg)
+        self.family = torch.zeros(n, **lg)
+        self.level = torch.zeros(n, **lg)
+        self.recovering = torch.zeros(n, dtype=torch.bool, device=device)
+        self.fail_count = torch.zeros(n, **lg)
+        self.term_delay = torch.zeros(n, **lg)
+        self.ref_offset_w = torch.zeros(n, 3, **f32)  # reference placement: xy shift, z = 0
+        d_max = max(int(cfg.randomization.action_delay_steps[1]), 0)
+        self.action_ring = torch.zeros(n, d_max + 1, j, **f32)  # newest first
+        self.action_delay = torch.zeros(n, **lg)
+        self.prev_action = torch.zeros(n, j, **f32)
+        self.encoder_bias = torch.zeros(n, j, **f32)
+        self.friction = torch.ones(n, **f32)
+        self.push_interval = torch.full((n,), 1 << 30, **lg)
+        self.prev_anchor_lin_vel = torch.zeros(n, 3, **f32)
+        self.prev_ee_vel = torch.zeros(n, e, 3, **f32)
+        self.prev_ref_ee_vel = torch.zeros(n, e, 3, **f32)
+        self.prev_contact = torch.zeros(n, nf, dtype=torch.bool, device=device)
+        self.phase_time = torch.zeros(n, nf, **f32)
+        self.relax_shift: dict[str, Tensor] = {}
+        self._bias67 = torch.zeros(n, 67, **f32)  # encoder bias placed on the joint_pos part
+        self._episode_block = torch.zeros(n, len(TERRAIN_FAMILIES) + 3, **f32)
+        self.history = ob.HistoryBuffer(n, cfg.history_len, ob.PROPRIO_DIM, device)
+        self.episode_return = torch.zeros(n, len(self.reward_groups), **f32)
+        self._pending = torch.full((n, 5), _NO_SPEC, **lg)  # clip, frame, seed, level, col
+        self._spec_episode = torch.zeros(n, **lg)  # 1: the current episode came from a spec
+        self._stats = self._zero_stats()
+        self._priv = ob.privileged_layout(robot.NUM_BODIES)
+        self._make_specs()
+
+    def __setattr__(self, name: str, value) -> None:
+        # EnvBase is an nn.Module, whose __setattr__ costs ~10 µs; rebinding a plain attribute
+        # (already in __dict__: never a parameter, buffer or submodule) may skip it
+        if name in self.__dict__ and not isinstance(value, (torch.nn.Module, torch.nn.Parameter)):
+            self.__dict__[name] = value
+        else:
+            super().__setattr__(name, value)
+
+    # ---- specs ---------------------------------------------------------------------------------
+    def _make_specs(self) -> None:
+        n, k, dev = self.cfg.num_envs, self.num_future, self.device
+        obs = {
+            "proprio": Unbounded(shape=(n, ob.PROPRIO_DIM), device=dev),
+            "history": Unbounded(shape=(n, self.cfg.history_len, ob.PROPRIO_DIM), device=dev),
+            "reference": Unbounded(shape=(n, k, ob.REFERENCE_DIM), device=dev),
+            "privileged": Unbounded(shape=(n, self._priv["dim"]), device=dev),
+        }
+        if self.inject:
+            obs["elevation"] = Unbounded(shape=(n, *ob.ELEVATION_SHAPE), device=dev)
+        self.observation_spec = Composite(
+            obs=Composite(obs, shape=(n,), device=dev), shape=(n,), device=dev
+        )
+        self.action_spec = Unbounded(shape=(n, robot.NUM_JOINTS), device=dev)
+        self.reward_spec = Unbounded(shape=(n, len(self.reward_groups)), device=dev)
+        done = Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev)
+        self.done_spec = Composite(
+            done=done.clone(), terminated=done.clone(), truncated=done.clone(), shape=(n,),
+            device=dev,
+        )  # fmt: skip
+
+    def _set_seed(self, seed: int | None) -> None:
+        if seed is not None:
+            self._seed = int(seed)
+            self._gen.manual_seed(int(seed))
+
+    # ---- episode specs (evaluation) ----------------------------------------------------------
+    def set_episode_specs(
+        self,
+        env_ids: Tensor,
+        clip_ids: Tensor,
+        start_frames: Tensor,
+        episode_seeds: Tensor,
+        terrain_levels: Tensor | None = None,
+        terrain_cols: Tensor | None = None,
+    ) -> None:
+        """Fix the *next* episode of envs ``env_ids [M]``: consumed at that env's next reset.
+
+        ``terrain_levels/cols [M]`` pick the tile (stage ``inject`` with a terrain); episodes
+        from specs never start from the recovery pool and don't move curricula or samplers.
+        """
+        dev = self.device
+        env_ids = torch.as_tensor(env_ids, dtype=torch.long, device=dev)
+        vals = [clip_ids, start_frames, episode_seeds]
+        vals += [terrain_levels if terrain_levels is not None else torch.full_like(env_ids, 0)]
+        vals += [terrain_cols if terrain_cols is not None else torch.full_like(env_ids, _NO_SPEC)]
+        cols = [torch.as_tensor(v, dtype=torch.long, device=dev).reshape(-1) for v in vals]
+        if any(c.shape != env_ids.shape for c in cols):
+            raise ValueError("episode spec fields must all have the shape of env_ids [M]")
+        if bool((cols[0] < 0).any() | (cols[0] >= self.motions.num_clips).any()):
+            raise ValueError(f"clip ids must lie in [0, {self.motions.num_clips})")
+        if bool((cols[2] < 0).any()):
+            raise ValueError("episode seeds must be >= 0")
+        self._pending[env_ids] = torch.stack(cols, dim=-1)
+
+    def eval_readout(self) -> dict[str, Tensor]:
+        """Robot and reference state after the last step, as evaluation metrics compare them.
+
+        World-frame body poses ``[N, B, ·]`` (the reference placed where the episode put it),
+        joint positions ``[N, 29]``, foot contact forces ``[N, 2, 3]`` and reference foot
+        contacts ``[N, 2]``. Envs reset in that step already show their new episode.
+        """
+        ref = self._ref
+        return {
+            "body_pos_w": self.sim.body_pos_w, "body_quat_w": self.sim.body_quat_w,
+            "joint_pos": self.sim.qpos[:, 7:],
+            "ref_body_pos_w": ref.body_pos_w + self.ref_offset_w.unsqueeze(1),
+            "ref_body_quat_w": ref.body_quat_w, "ref_joint_pos": ref.joint_pos,
+            "foot_contact_force_w": self.sim.foot_contact_force_w,
+            "ref_contacts": ref.contacts.bool(),
+        }  # fmt: skip
+
+    def episode_info(self) -> dict[str, Tensor]:
+        """The current episode of every env: clip, start frame, seed, tile, step, recovering."""
+        return {
+            "clip_id": self.clip_id.clone(), "start_frame": self.start_frame.clone(),
+            "episode_seed": self.episode_seed.clone(), "terrain_family": self.family.clone(),
+            "terrain_level": self.level.clone(), "step": self.step_count.clone(),
+            "recovering": self.recovering.clone(),
+        }  # fmt: skip
+
+    # ---- TorchRL hooks ---------------------------------------------------------------------
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        n = self.cfg.num_envs
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict.get("_reset").reshape(n)
+        if mask is None:
+            mask = torch.ones(n, dtype=torch.bool, device=self.device)
+        ids = self._reset_envs(mask)
+        out = self._observe(self._read_state(), reset_ids=ids, push_history=False)
+        false = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
+        out.update({"done": false, "terminated": false.clone(), "truncated": false.clone()})
+        return out
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get("action")
+        cfg = self.cfg
+        # actuator delay: ring of the last D+1 actions, newest first
+        self.action_ring = torch.cat((action.unsqueeze(1), self.action_ring[:, :-1]), dim=1)
+        idx = self.action_delay.view(-1, 1, 1).expand(-1, 1, action.shape[-1])
+        applied = self.action_ring.gather(1, idx).squeeze(1)
+        self.sim.step(self._default_q + self._action_scale * applied)
+        self.step_count += 1
+        if (
+            cfg.randomization.enabled
+            and cfg.randomization.push_vel_xy + cfg.randomization.push_vel_z > 0
+        ):
+            self._push()
+
+        state = self._read_state(action=action)
+        reward, _ = self.rewards.compute(state)
+        reward = torch.nan_to_num(reward, nan=0.0, posinf=0.0, neginf=0.0)  # diverged worlds
+        failing = tm.tracking_failure(state, cfg.terminations)
+        self.fail_count = tm.update_failure_count(self.fail_count, failing)
+        in_grace = self.recovering & (self.step_count <= self.grace_steps)
+        terminated = tm.failure_terminated(self.fail_count, self.term_delay) & ~in_grace
+        terminated = terminated | ~torch.isfinite(state.anchor_pos_w).all(-1)
+        truncated = tm.time_out(self.step_count, self.horizon_steps)
+        if cfg.terminations.end_of_clip == "truncate":
+            truncated = truncated | self._at_end
+        truncated = truncated & ~terminated
+        done = terminated | truncated
+        self.episode_return += reward
+
+        # carry per-step history into the next step
+        self.prev_action = action.clone()  # the caller may reuse its action buffer
+        self._carry(state)
+        ids = None
+        if bool(done.any()):  # (a host sync on CUDA; the simulator's reset takes indices)
+            self._record_finished(done, terminated, truncated)
+            ids = self._reset_envs(done)
+            state = self._read_state()
+        out = self._observe(state, reset_ids=ids)
+        out.update({
+            "reward": reward, "done": done.unsqueeze(-1), "terminated": terminated.unsqueeze(-1),
+            "truncated": truncated.unsqueeze(-1),
+        })  # fmt: skip
+        return out
+
+    # ---- reading the world -----------------------------------------------------------------
+    def _frames(self) -> Tensor:
+        """[N] current motion frame (long when the control and motion rates agree)."""
+        if self.integer_frames:
+            return self.start_frame + self.step_count * int(round(self.frame_ratio))
+        return (
+            self.start_frame.to(torch.float32)
+            + self.step_count.to(torch.float32) * self.frame_ratio
+        )
+
+    def _read_state(self, action: Tensor | None = None) -> TrackingState:
+        sim = self.sim
+        ref = self.reference.read(self.clip_id, self._frames())
+        self._ref = ref
+        self._at_end = ref.at_end
+        ref_pos = ref.body_pos_w + self.ref_offset_w.unsqueeze(1)
+        body_pos = sim.body_pos_w
+        qpos, qvel = sim.qpos, sim.qvel
+        ground = spread = None
+        foot_force = sim.foot_contact_force_w
+        contact = foot_force.norm(dim=-1) > self.cfg.rewards.contact_force_threshold
+        if self.ground is not None:
+            ground = self.ground.height_at(body_pos[..., :2])
+            if self.inject:
+                feet = self.layout.feet
+                yaw = R.yaw_from_quat(sim.body_quat_w[:, feet])
+                spread = self.ground.spread_at(
+                    body_pos[:, feet, :2], yaw, self.cfg.rewards.touchdown_probe_half_extent
+                )
+        if spread is None and self.inject:
+            spread = torch.zeros_like(foot_force[..., 0])
+        state = TrackingState(
+            layout=self.layout, dt=self.dt,
+            body_pos_w=body_pos, body_quat_w=sim.body_quat_w,
+            body_lin_vel_w=sim.body_lin_vel_w, body_ang_vel_w=sim.body_ang_vel_w,
+            joint_pos=qpos[:, 7:], joint_vel=qvel[:, 6:],
+            ref_body_pos_w=ref_pos, ref_body_quat_w=ref.body_quat_w,
+            ref_body_lin_vel_w=ref.body_lin_vel_w, ref_body_ang_vel_w=ref.body_ang_vel_w,
+            ref_joint_pos=ref.joint_pos, ref_joint_vel=ref.joint_vel,
+            action=action if action is not None else self.prev_action,
+            prev_action=self.prev_action,
+            ground_height=ground, foot_force_w=foot_force, foot_contact=contact,
+            prev_foot_contact=self.prev_contact, prev_phase_time=self.phase_time,
+            touchdown_spread=spread, ref_contacts=ref.contacts,
+            prev_anchor_lin_vel_w=self.prev_anchor_lin_vel, prev_ee_lin_vel_w=self.prev_ee_vel,
+            prev_ref_ee_lin_vel_w=self.prev_ref_ee_vel,
+            relax_shift=self.relax_shift, recovering=self.recovering,
+        )  # fmt: skip
+        self._correct_velocity(state)
+        return state
+
+    def _correct_velocity(self, state: TrackingState) -> None:
+        """Planar position error and corrected planar anchor velocities (now and future)."""
+        ref = self._ref
+        yaw_k = R.yaw_from_quat(ref.fut_root_quat_w)  # [N, K]
+        v_h = rx.rotate_xy(ref.fut_root_lin_vel_w[..., :2], -yaw_k)  # [N, K, 2] heading frames
+        e_xy = rx.rotate_xy(
+            state.ref_anchor_pos_w[:, :2] - state.anchor_pos_w[:, :2], -yaw_k[:, 0]
+        )  # [N, 2] planar error in the reference heading frame
+        v_corr_h = rx.corrected_velocity(v_h, e_xy.unsqueeze(1), self._pos_corr)  # [N, K, 2]
+        self._e_xy = e_xy
+        self._v_corr_h = v_corr_h
+        state.corrected_vel_xy_w = rx.rotate_xy(v_corr_h[:, 0], yaw_k[:, 0])
+
+    def _carry(self, state: TrackingState) -> None:
+        ee = self.layout.end_effectors
+        self.prev_anchor_lin_vel = state.body_lin_vel_w[:, self.layout.anchor]
+        self.prev_ee_vel = state.body_lin_vel_w[:, ee]
+        self.prev_ref_ee_vel = state.ref_body_lin_vel_w[:, ee]
+        switched = state.foot_contact != self.prev_contact
+        self.phase_time = torch.where(switched, torch.zeros_like(self.phase_time),
+                                      self.phase_time + self.dt)  # fmt: skip
+        self.prev_contact = state.foot_contact
+
+    def _push(self) -> None:
+        push = (self.step_count % self.push_interval) == 0
+        if self.device.type == "cpu":
+            if not bool(push.any()):
+                return
+            ids = push.nonzero().squeeze(-1)
+            dv = rnd.push_velocity(
+                self.episode_seed[ids], self.step_count[ids], self.cfg.randomization
+            )
+            qvel = self.sim.qvel[ids].clone()
+            qvel[:, :3] += dv
+            self.sim.set_qvel(ids, qvel)
+        else:  # no host sync: every world rewritten, unpushed ones unchanged
+            dv = rnd.push_velocity(self.episode_seed, self.step_count, self.cfg.randomization)
+            qvel = self.sim.qvel.clone()
+            qvel[:, :3] += dv * push.unsqueeze(-1)
+            self.sim.set_qvel(torch.arange(self.cfg.num_envs, device=self.device), qvel)
+
+    # ---- observations ----------------------------------------------------------------------
+    def _observe(
+        self, state: TrackingState, reset_ids: Tensor | None, push_history: bool = True
+    ) -> TensorDict:
+        n = self.cfg.num_envs
+        rot = R.quat_to_matrix(state.anchor_quat_w)  # [N, 3, 3]
+        anchor_ori = ob.anchor_ori_6d_from_matrices(rot, self._ref.root_rot_w)
+        o_clean = torch.cat(
+            (anchor_ori, self.sim.qvel[:, 3:6], state.joint_pos - self._default_q, state.joint_vel),
+            dim=-1,
+        )  # [N, 67]: everything but the previous action
+        if self.cfg.randomization.enabled:
+            noise = rnd.observation_noise(self.episode_seed, self.step_count, self._noise_scale)
+            o_noisy = o_clean + noise + self._bias67
+        else:
+            o_noisy = o_clean
+        proprio = torch.cat((o_noisy, self.prev_action), dim=-1)  # [N, 96]
+        if reset_ids is not None:
+            self.history.fill_ids(reset_ids, proprio)
+        history = self.history.buf
+        ref = self._ref
+        reference = ob.reference_frames(
+            ref.fut_joint_pos - self._default_q, ref.fut_joint_vel, self._v_corr_h
+        )
+        priv = ob.privileged(
+            state, rot, anchor_ori, state.foot_contact, self._episode_block, self._e_xy
+        )
+        obs = {"proprio": proprio, "history": history, "reference": reference, "privileged": priv}
+        if self.inject:
+            if self.elevation is not None:
+                yaw = R.yaw_from_quat(state.anchor_quat_w)
+                obs["elevation"] = self.elevation.sample(state.anchor_pos_w, yaw)
+            else:
+                obs["elevation"] = torch.zeros(n, *ob.ELEVATION_SHAPE, device=self.device)
+        # history for the next step: this o_t becomes H's newest entry (a reset-only call keeps
+        # the other envs' history; the reset envs' slots already all hold o_t)
+        if push_history:
+            self.history.push(proprio)
+        return TensorDict(
+            {"obs": TensorDict(obs, batch_size=[n], device=self.device)},
+            batch_size=[n], device=self.device,
+        )  # fmt: skip
+
+    # ---- episode bookkeeping ---------------------------------------------------------------
+    def _zero_stats(self) -> dict[str, Tensor]:
+        z = lambda *s: torch.zeros(*s, device=self.device)  # noqa: E731
+        return {"count": z(()), "length": z(()), "timeouts": z(()), "failures": z(()),
+                "returns": z(len(self.reward_groups)), "starts": z(()), "recovery_starts": z(()),
+                "level": z(())}  # fmt: skip
+
+    def _record_finished(self, done: Tensor, terminated: Tensor, truncated: Tensor) -> None:
+        d = done.to(torch.float32)
+        s = self._stats
+        s["count"] += d.sum()
+        s["length"] += (self.step_count.to(torch.float32) * d).sum()
+        timeout = truncated & (self.step_count >= self.horizon_steps)
+        s["timeouts"] += (timeout & done).sum()
+        s["failures"] += terminated.sum()
+        s["returns"] += (self.episode_return * d.unsqueeze(-1)).sum(0)
+        s["level"] += (self.level.to(torch.float32) * d).sum()
+        # recovery schedule: survival = 1 for episodes that ended without a tracking failure
+        # (time-out or clip end), else the share of the horizon they lasted
+        frac = self.step_count.to(torch.float32) / self.horizon_steps
+        self.recovery.update(torch.where(terminated, frac, torch.ones_like(frac)), done)
+        if self.sampler is not None:
+            ids = done.nonzero().squeeze(-1) if self.device.type == "cpu" else None
+            trainable = done & (self._spec_episode == 0)
+            if ids is None:
+                self.sampler.record(self.clip_id, self._frames(), terminated & trainable)
+            elif ids.numel():
+                keep = trainable[ids]
+                self.sampler.record(self.clip_id[ids][keep], self._frames()[ids][keep],
+                                    terminated[ids][keep])  # fmt: skip
+        if self.curriculum is not None and bool(done.any()):
+            ids = done.nonzero().squeeze(-1)
+            keep = self._spec_episode[ids] == 0
+            ids = ids[keep]
+            if ids.numel():
+                self.curriculum.update(ids, (truncated[ids]), terminated[ids])
+
+    def _reset_envs(self, mask: Tensor) -> Tensor:
+        """Start new episodes in the envs where ``mask [N]`` is set; returns their ids [M]."""
+        ids = mask.nonzero().squeeze(-1)
+        m = ids.numel()
+        if m == 0:
+            return ids
+        cfg, dev = self.cfg, self.device
+        pending = self._pending[ids]  # [M, 5]
+        has_spec = pending[:, 0] != _NO_SPEC
+        self._pending[ids] = _NO_SPEC
+        self._spec_episode[ids] = has_spec.long()
+        self.episode_index[ids] += 1
+        train_seed = rnd.training_episode_seed(self._seed, ids, self.episode_index[ids])
+        seed = torch.where(has_spec, pending[:, 2], train_seed)
+        self.episode_seed[ids] = seed
+
+        # clip and start frame
+        if self.sampler is not None:
+            clip, start = self.sampler.sample(m, generator=self._gen)
+        else:
+            clip = torch.randint(0, self.motions.num_clips, (m,), generator=self._gen, device=dev)
+            u = torch.rand(m, generator=self._gen, device=dev)
+            start = (u * self.motions.num_frames[clip].to(torch.float32)).long()
+        clip = torch.where(has_spec, pending[:, 0], clip.to(dev).long())
+        last = self.motions.num_frames[clip] - 1
+        start = torch.minimum(torch.where(has_spec, pending[:, 1], start.to(dev).long()), last)
+        start = start.clamp_min(0)
+        self.clip_id[ids], self.start_frame[ids] = clip, start
+        self.step_count[ids] = 0
+
+        # terrain tile
+        spawn_xy = torch.zeros(m, 2, device=dev)
+        family = torch.zeros(m, dtype=torch.long, device=dev)
+        level = torch.zeros(m, dtype=torch.long, device=dev)
+        if self.terrain is not None:
+            if self.curriculum is not None:
+                if self._compat_table is not None:  # behaviour-terrain rule by motion tag
+                    rows = self._compat_table[self.motions.tag_ids[clip]]
+                    self.curriculum.make_compatible(ids, rows)
+                spawn_xy = self.curriculum.spawn_xy_w(ids).to(dev, torch.float32)
+                family = self.curriculum.family[ids].to(dev).long()
+                level = self.curriculum.level[ids].to(dev).long()
+            spec_tile = has_spec & (pending[:, 4] != _NO_SPEC)
+            if bool(spec_tile.any()):
+                sl, sc = pending[:, 3].cpu().numpy(), pending[:, 4].clamp_min(0).cpu().numpy()
+                centre = torch.as_tensor(
+                    np.asarray(self.terrain.tile_center_w(sl, sc)), dtype=torch.float32, device=dev
+                ).reshape(m, 2)
+                tf = torch.as_tensor(np.asarray(self.terrain.tile_family)[sl, sc], device=dev)
+                spawn_xy = torch.where(spec_tile[:, None], centre, spawn_xy)
+                family = torch.where(spec_tile, tf.long().reshape(m), family)
+                level = torch.where(spec_tile, pending[:, 3], level)
+        self.family[ids], self.level[ids] = family, level
+        if self.inject:
+            self.term_delay[ids] = tm.termination_delay(level, cfg.terminations)
+            shifts = self.relaxation.shifts(self.family, self.level)
+            self.relax_shift = shifts
+        else:
+            self.term_delay[ids] = cfg.terminations.delay_base_steps
+
+        # randomisation draws
+        rz = cfg.randomization
+        d = rnd.draw_episode(seed, rz, robot.NUM_BODIES, self._com_ids.numel(), robot.NUM_JOINTS,
+                             self.dt)  # fmt: skip
+        self.action_delay[ids] = d.action_delay.clamp(0, self.action_ring.shape[1] - 1)
+        self.encoder_bias[ids] = d.encoder_bias
+        self._bias67[ids, 9:38] = d.encoder_bias
+        self.push_interval[ids] = d.push_interval
+        if rz.enabled:
+            self.friction[ids] = d.friction
+            self.sim.set_friction(ids, d.friction)
+            self.sim.set_body_mass(ids, self.sim.default_body_mass * d.mass_scale)
+            com = self.sim.default_body_com_b.expand(m, -1, -1).clone()
+            com[:, self._com_ids] += d.com_offset_b
+            self.sim.set_body_com(ids, com)
+
+        # initial state: on the reference (perturbed), or from the recovery pool
+        ref = self.reference.read(clip, start)
+        ref_root_w = ref.body_pos_w[:, 0]
+        ref_root_quat_w = ref.body_quat_w[:, 0]
+        ref_root_xy = ref_root_w[:, :2]
+        self.ref_offset_w[ids, :2] = spawn_xy - ref_root_xy
+        ground0 = self.ground.height_at(spawn_xy) if self.ground is not None else 0.0
+        dyaw = R.quat_from_yaw(d.init_root[:, 2])
+        qpos = torch.empty(m, 36, device=dev)
+        qpos[:, :2] = spawn_xy + d.init_root[:, :2]
+        qpos[:, 2] = ref_root_w[:, 2] + ground0
+        qpos[:, 3:7] = R.quat_mul(dyaw, ref_root_quat_w)
+        lim = self.layout.joint_limits
+        qpos[:, 7:] = torch.minimum(torch.maximum(ref.joint_pos + d.init_joint_pos, lim[:, 0]),
+                                    lim[:, 1])  # fmt: skip
+        qvel = torch.empty(m, 35, device=dev)
+        qvel[:, :3] = R.quat_apply(dyaw, ref.body_lin_vel_w[:, 0]) + d.init_root[:, 3:6]
+        qvel[:, 3:6] = (
+            R.quat_apply_inverse(ref_root_quat_w, ref.body_ang_vel_w[:, 0]) + d.init_root[:, 6:9]
+        )
+        qvel[:, 6:] = ref.joint_vel
+        rec = torch.zeros(m, dtype=torch.bool, device=dev)
+        if self.recovery_pool is not None:
+            u = rnd.counter_uniform(seed, 0, rnd.PURPOSE["recovery"], 2)
+            rec = (u[:, 0] < self.recovery.fraction) & ~has_spec
+            if bool(rec.any()):
+                pq, pv = self.recovery_pool.pick(u[:, 1], spawn_xy, ground0, d.init_root[:, 2])
+                qpos = torch.where(rec[:, None], pq, qpos)
+                qvel = torch.where(rec[:, None], pv, qvel)
+        self.recovering[ids] = rec
+        self._episode_block[ids] = ob.episode_block(
+            torch.nn.functional.one_hot(family, len(TERRAIN_FAMILIES)),
+            level,
+            rec,
+            self.friction[ids],
+        )
+        s = self._stats
+        s["starts"] += m
+        s["recovery_starts"] += rec.sum()
+        self.sim.reset(ids, qpos, qvel)
+
+        # per-episode buffers
+        self.action_ring[ids] = 0.0
+        self.prev_action[ids] = 0.0
+        self.fail_count[ids] = 0
+        self.episode_return[ids] = 0.0
+        self.phase_time[ids] = 0.0
+        if self.elevation is not None:
+            self.elevation.reset(ids, episode_ids=seed)
+        bl = self.sim.body_lin_vel_w[ids]
+        ee = self.layout.end_effectors
+        self.prev_anchor_lin_vel[ids] = bl[:, self.layout.anchor]
+        self.prev_ee_vel[ids] = bl[:, ee]
+        self.prev_ref_ee_vel[ids] = ref.body_lin_vel_w[:, ee]
+        ff = self.sim.foot_contact_force_w[ids]
+        self.prev_contact[ids] = ff.norm(dim=-1) > cfg.rewards.contact_force_threshold
+        return ids
+
+    # ---- diagnostics and checkpoints -------------------------------------------------------
+    def episode_stats(self) -> dict[str, float]:
+        """Statistics of the episodes finished since the last call (names of docs/interfaces.md)."""
+        s = {k: v.detach().cpu() for k, v in self._stats.items()}
+        self._stats = self._zero_stats()
+        c = float(s["count"])
+        out: dict[str, float] = {}
+        if c > 0:
+            out["episode/length_mean"] = float(s["length"]) / c
+            out["episode/timeout_rate"] = float(s["timeouts"]) / c
+            out["episode/failure_rate"] = float(s["failures"]) / c
+            for g, name in enumerate(self.reward_groups):
+                out[f"episode/return/{name}"] = float(s["returns"][g]) / c
+        else:
+            out["episode/length_mean"] = math.nan
+            out["episode/timeout_rate"] = math.nan
+            for name in self.reward_groups:
+                out[f"episode/return/{name}"] = math.nan
+        out["episode/count"] = c
+        if self.curriculum is not None and hasattr(self.curriculum, "stats"):
+            cs = self.curriculum.stats()
+            out["curriculum/terrain_level_mean"] = float(
+                cs.get("terrain_level_mean", float(self.level.float().mean()))
+            )
+        else:
+            out["curriculum/terrain_level_mean"] = float(self.level.float().mean())
+        starts = float(s["starts"])
+        out["curriculum/recovery_fraction"] = (
+            float(s["recovery_starts"]) / starts if starts else 0.0
+        )
+        out["curriculum/recovery_probability"] = float(self.recovery.fraction)
+        return out
+
+    def state_dict(self, *args, **kwargs) -> dict:  # type: ignore[override]
+        """Curriculum, sampler and recovery schedule state (for checkpoints)."""
+        out = {"recovery": self.recovery.state_dict(), "episode_index": self.episode_index.cpu()}
+        if self.sampler is not None:
+            out["sampler"] = self.sampler.state_dict()
+        if self.curriculum is not None:
+            out["curriculum"] = self.curriculum.state_dict()
+        return out
+
+    def load_state_dict(self, state: dict, *args, **kwargs) -> None:  # type: ignore[override]
+        """Restore ``state_dict`` output."""
+        self.recovery.load_state_dict(state["recovery"])
+        self.episode_index.copy_(state["episode_index"].to(self.device))
+        if "sampler" in state:
+            if self.sampler is None:
+                raise ValueError("checkpoint has sampler state but this env has no sampler")
+            self.sampler.load_state_dict(state["sampler"])
+        if "curriculum" in state:
+            if self.curriculum is None:
+                raise ValueError("checkpoint has curriculum state but this env has no curriculum")
+            self.curriculum.load_state_dict(state["curriculum"])

@@ -1,0 +1,354 @@
+"""Entry point: ``python -m pgmt.run [+ablation=NAME] [task=eval checkpoint=PATH] [key=value ...]``.
+
+With no arguments it trains stage 1 (tracking pretraining) on the built-in motions; without a
+GPU it picks the CPU backend and a bounded wall-clock budget and says so. A paper row
+(``+ablation=NAME``) trains every stage it needs, reusing a cached stage-1 run where one fits,
+then evaluates on the matched protocol. Each run folder describes itself (resolved config, git
+state, seeds, motion-set id) and survives interruption (checkpoints; rerun to resume).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+from pathlib import Path
+from typing import Any
+
+import hydra
+import numpy as np
+import torch
+from hydra.core.config_store import ConfigStore
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from pgmt.config import to_mapping
+from pgmt.runconfig import RunConfig, default_mapping, parse, pretrain_key
+
+log = logging.getLogger("pgmt.run")
+DONE_FILE = "stage_done.json"
+
+
+def conf_dir() -> Path:
+    """The Hydra config tree: inside the package in a wheel, else the repository's ``conf/``."""
+    here = Path(__file__).resolve().parent
+    for candidate in (here / "conf", here.parents[1] / "conf"):
+        if (candidate / "config.yaml").is_file():
+            return candidate
+    raise FileNotFoundError(
+        f"pgmt's Hydra configs were not found in {here / 'conf'} or {here.parents[1] / 'conf'}; "
+        "reinstall pgmt (pip install -e .) from a full checkout"
+    )
+
+
+# ---------------------------------------------------------------------------- hardware
+def resolve_hardware(cfg: RunConfig) -> RunConfig:
+    """Fill in ``device``, ``backend``, ``num_envs`` and budgets from what the machine has."""
+    device = cfg.device
+    if device == "auto":
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise RuntimeError(f"device={device!r} but torch sees no CUDA device; use device=cpu")
+    backend = cfg.backend
+    if backend == "auto":
+        backend = "mjwarp" if device.startswith("cuda") else "mujoco"
+    if backend == "mujoco" and device != "cpu":
+        raise ValueError(f"backend=mujoco runs on the CPU only, not device={device!r}")
+    num_envs = cfg.num_envs or (4096 if device.startswith("cuda") else 64)
+    on_cpu = device == "cpu"
+    if on_cpu and backend == "mujoco":
+        # The physics threads share the cores with torch's: oversubscribed OpenMP barriers
+        # made some PPO updates 20x slower on 2 cores; one torch thread keeps them steady.
+        torch.set_num_threads(1)
+    budget = cfg.cpu_budget_minutes * 60.0 if (on_cpu and cfg.cpu_budget_minutes) else None
+    trainer = dataclasses.replace(cfg.trainer, time_budget_s=cfg.trainer.time_budget_s or budget)
+    if on_cpu and budget:
+        log.info(
+            "no GPU in use: training on the CPU (%s backend, %d envs) for at most %.1f min per "
+            "stage (cpu_budget_minutes=%s; device=cuda for real training)",
+            backend, num_envs, budget / 60, cfg.cpu_budget_minutes,
+        )  # fmt: skip
+    cfg = dataclasses.replace(cfg, device=device, backend=backend, trainer=trainer)
+    return with_num_envs(cfg, num_envs)
+
+
+def with_num_envs(cfg: RunConfig, num_envs: int) -> RunConfig:
+    """``cfg`` with ``num_envs`` envs, written into every section that records it."""
+    env = dataclasses.replace(cfg.env, num_envs=num_envs, backend=cfg.backend, device=cfg.device)
+    sim = dataclasses.replace(cfg.sim, backend=cfg.backend, num_worlds=num_envs, device=cfg.device,
+                              decimation=env.decimation)  # fmt: skip
+    return dataclasses.replace(cfg, num_envs=num_envs, env=env, sim=sim)
+
+
+# ---------------------------------------------------------------------------- building
+def build_env(cfg: RunConfig, stage: str, motions, seed: int):
+    """The tracking env of ``stage`` with its simulator, terrain, sampler and curricula."""
+    from pgmt.envs.tracking_env import TrackingEnv
+    from pgmt.motion import AdaptiveSampler
+    from pgmt.sim import build_scene, make_sim_from_config
+    from pgmt.terrain import ElevationMap, TerrainCurriculum, generate_terrain
+
+    env_cfg = dataclasses.replace(cfg.env, stage=stage, seed=seed)
+    terrain = generate_terrain(cfg.terrain, seed=seed) if stage == "inject" else None
+    sim = make_sim_from_config(cfg.sim, build_scene(terrain))
+    sampler = (
+        AdaptiveSampler(motions.num_frames, motions.fps, cfg.sampler, device=cfg.device)
+        if env_cfg.adaptive_sampling
+        else None
+    )
+    curriculum = elevation = None
+    if terrain is not None:
+        curriculum = TerrainCurriculum(terrain, cfg.curriculum, cfg.num_envs, cfg.device, seed)
+        elevation = ElevationMap(terrain, cfg.elevation, cfg.num_envs, cfg.device, seed)
+    return TrackingEnv(env_cfg, motions, sim=sim, terrain=terrain, sampler=sampler,
+                       curriculum=curriculum, elevation=elevation)  # fmt: skip
+
+
+def build_policy_for(cfg: RunConfig, env, stage: str):
+    """The policy of ``stage`` sized to ``env`` (privileged width, reward groups, K)."""
+    from pgmt.models import build_policy
+
+    priv_dim = env.observation_spec["obs", "privileged"].shape[-1]
+    model_cfg = dataclasses.replace(
+        cfg.model,
+        priv_dim=int(priv_dim),
+        num_ref_frames=cfg.env.num_future,
+        history_len=cfg.env.history_len,
+        reward_groups=list(env.reward_groups),
+        perception=stage == "inject",
+    )
+    return build_policy(model_cfg).to(env.device)
+
+
+def load_motions(cfg: RunConfig):
+    from pgmt.motion import MotionLibrary
+
+    return MotionLibrary.from_config(cfg.motion, device=cfg.device)
+
+
+def motion_set_id(motions) -> str:
+    """Short content id of a motion set: clip names and source hashes."""
+    items = sorted(zip(motions.clip_names, getattr(motions, "source_hashes", motions.clip_names),
+                       strict=True))  # fmt: skip
+    return hashlib.sha256(json.dumps(items).encode()).hexdigest()[:12]
+
+
+# ---------------------------------------------------------------------------- stages
+def stage_done(run_dir: Path) -> dict[str, Any] | None:
+    path = run_dir / DONE_FILE
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def train_stage(
+    cfg: RunConfig, stage: str, run_dir: Path, motions, init_checkpoint: Path | None = None
+) -> Path:
+    """Train ``stage`` in ``run_dir`` (resuming a checkpoint there); returns the final checkpoint.
+
+    ``init_checkpoint``: the stage-1 checkpoint a stage-2 run starts from.
+    """
+    from pgmt.models import inject_perception
+    from pgmt.rl.distributed import get_dist_info
+    from pgmt.rl.rundir import write_run_info
+    from pgmt.rl.trainer import Trainer, latest_checkpoint
+
+    done = stage_done(run_dir)
+    if done is not None:
+        log.info("%s: already trained in %s (%s)", stage, run_dir, done["reason"])
+        return Path(done["checkpoint"])
+    dist_info = get_dist_info()
+    seed = cfg.seed + dist_info.rank
+    torch.manual_seed(seed)
+    env = build_env(cfg, stage, motions, seed)
+    policy = build_policy_for(cfg, env, stage)
+    resolved = to_mapping(cfg)
+    resolved["stage"] = stage
+    if dist_info.is_main:
+        write_run_info(run_dir, resolved, cfg.seed, dist_info.world_size)
+        (run_dir / "motion_set.json").write_text(json.dumps({
+            "id": motion_set_id(motions), "dataset": cfg.motion.dataset,
+            "clips": list(motions.clip_names),
+        }, indent=2) + "\n")  # fmt: skip
+    trainer_cfg = dataclasses.replace(
+        cfg.trainer, stage=stage, seed=cfg.seed, max_iterations=cfg.stage_iterations(stage)
+    )
+    trainer = Trainer(env, policy.actor, policy.critic, cfg.ppo, trainer_cfg, run_dir, resolved,
+                      model=policy, critic_head=policy.critic_head_module)  # fmt: skip
+    resume_from = latest_checkpoint(run_dir)
+    if cfg.checkpoint and stage == cfg.stage and resume_from is None:
+        resume_from = Path(cfg.checkpoint)
+    if resume_from is not None:
+        log.info("%s: resuming %s", stage, resume_from)
+        trainer.resume(resume_from)
+    elif init_checkpoint is not None:
+        log.info("%s: starting from stage-1 checkpoint %s", stage, init_checkpoint)
+
+        def load_stage1(model, state):
+            from pgmt.models import build_policy
+            from pgmt.models.config import STAGE1_GROUPS
+
+            stage1_cfg = dataclasses.replace(
+                policy.cfg, perception=False, reward_groups=list(STAGE1_GROUPS)
+            )
+            stage1 = build_policy(stage1_cfg).to(env.device)
+            stage1.load_state_dict(state)
+            injected = inject_perception(
+                stage1, reward_groups=list(env.reward_groups), priv_dim=policy.cfg.priv_dim
+            )
+            model.load_state_dict(injected.state_dict())
+
+        trainer.warm_start(init_checkpoint, load_stage1)
+    reason = trainer.train()
+    trainer.close()
+    final = latest_checkpoint(run_dir)
+    if reason != "interrupted" and dist_info.is_main:
+        (run_dir / DONE_FILE).write_text(json.dumps({
+            "stage": stage, "reason": reason, "iteration": trainer.iteration,
+            "checkpoint": str(final),
+        }) + "\n")  # fmt: skip
+    if reason == "interrupted":
+        raise SystemExit(f"interrupted: checkpoint saved in {run_dir}; rerun the same command "
+                         f"with hydra.run.dir={run_dir} to resume")  # fmt: skip
+    return final
+
+
+def pretrain_checkpoint(cfg: RunConfig, motions) -> Path:
+    """The stage-1 checkpoint a stage-2 run starts from: given, cached, or trained now."""
+    if cfg.pretrain_checkpoint:
+        path = Path(cfg.pretrain_checkpoint)
+        if not path.is_file():
+            raise FileNotFoundError(f"pretrain_checkpoint={path} does not exist")
+        return path
+    cache = Path(cfg.cache_dir) / f"pretrain-{pretrain_key(cfg)}"
+    cache.mkdir(parents=True, exist_ok=True)
+    log.info("stage 1 for this config lives in %s (reused by every row that shares it)", cache)
+    return train_stage(cfg, "pretrain", cache, motions)
+
+
+def load_eval_policy(state: dict[str, Any], env, cfg: RunConfig):
+    """The deterministic, normalised actor of a training checkpoint, sized from the checkpoint."""
+    from pgmt.models import build_policy
+    from pgmt.models.config import STAGE1_GROUPS, STAGE2_GROUPS
+    from pgmt.rl.normalizer import NormalizedModule, ObservationNormalizer
+
+    stage = state["stage"]
+    trained = parse(state["config"])
+    backbone = state["model"]["critic_head.backbone.0.weight"]  # [hidden, P + D]
+    model_cfg = dataclasses.replace(
+        trained.model,
+        priv_dim=int(backbone.shape[1]) - trained.model.token_dim,
+        num_ref_frames=trained.env.num_future,
+        history_len=trained.env.history_len,
+        perception=stage == "inject",
+        reward_groups=list(STAGE2_GROUPS if stage == "inject" else STAGE1_GROUPS),
+    )
+    policy = build_policy(model_cfg).to(env.device)
+    policy.load_state_dict(state["model"])
+    policy.eval()
+    normalizer = None
+    if state.get("normalizer"):
+        shapes = {
+            tuple(name[: -len("__mean")].split("__")): tuple(value.shape)
+            for name, value in state["normalizer"].items()
+            if name.endswith("__mean")
+        }
+        normalizer = ObservationNormalizer(shapes).to(env.device)
+        normalizer.load_state_dict(state["normalizer"])
+    return NormalizedModule(normalizer, policy.actor)
+
+
+def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions) -> Path:
+    """Evaluate ``checkpoint`` on the matched protocol of ``cfg.eval``; writes the result JSON."""
+    from pgmt.eval.protocol import episode_specs
+    from pgmt.eval.results import build_result, collect, write_result
+    from pgmt.eval.runner import run_protocol
+    from pgmt.rl.checkpoint import load_checkpoint
+    from pgmt.terrain import FAMILIES
+
+    ev = cfg.eval
+    state = load_checkpoint(checkpoint, map_location=cfg.device)
+    if "config" not in state or "stage" not in state:
+        raise ValueError(f"{checkpoint} is not a pgmt training checkpoint (no stage/config)")
+    trained = parse(state["config"])
+    # the protocol's env: the trained observation layout, the protocol's terrain and seeds,
+    # specs instead of samplers, no recovery starts, and a time-out beyond the horizon
+    env_cfg = dataclasses.replace(
+        trained.env,
+        adaptive_sampling=False,
+        recovery=dataclasses.replace(trained.env.recovery, enabled=False),
+        terminations=dataclasses.replace(
+            trained.env.terminations, horizon_s=ev.horizon_s + 1.0, end_of_clip="hold"
+        ),
+    )
+    eval_cfg = with_num_envs(dataclasses.replace(cfg, env=env_cfg), ev.batch_size)
+    env = build_env(eval_cfg, "inject", motions, seed=ev.protocol_seed)
+    policy = load_eval_policy(state, env, cfg)
+    horizon_steps = round(ev.horizon_s / env.dt)
+    tags = [motions.tag_names[int(t)] for t in motions.tag_ids.tolist()]
+    allowed = None
+    if env.curriculum is not None and hasattr(env.curriculum, "max_level_table"):
+        table = env.curriculum.max_level_table(motions.tag_names).cpu().numpy()  # [tags, F]
+        fam_index = [list(FAMILIES).index(f) for f in ev.families]
+        allowed = np.stack([table[motions.tag_ids.cpu().numpy(), f] >= 0 for f in fam_index])
+    specs = episode_specs(ev.protocol_seed, ev.episodes_per_cell, ev.families, ev.levels,
+                          tags, allowed)  # fmt: skip
+    start_frames = specs.start_frames(motions.num_frames.cpu().numpy())
+    tile_cols = specs.tile_columns({f: env.terrain.family_columns(f) for f in ev.families})
+    log.info("evaluating %s on %d matched episodes of %.0f s", checkpoint, len(specs), ev.horizon_s)
+    metrics = run_protocol(env, policy, specs, start_frames, tile_cols, horizon_steps,
+                           ev.contact_force_threshold_n)  # fmt: skip
+    result = build_result(
+        row=cfg.row or "adhoc", checkpoint=str(checkpoint), config=to_mapping(trained),
+        specs=specs, metrics=metrics, clip_names=motions.clip_names,
+        protocol_seed=ev.protocol_seed, episodes_per_cell=ev.episodes_per_cell,
+        horizon_s=ev.horizon_s, horizon_steps=horizon_steps,
+    )  # fmt: skip
+    path = write_result(result, run_dir / ev.result_name)
+    if cfg.row:
+        stage1_dir = Path(cfg.cache_dir) / f"pretrain-{pretrain_key(cfg)}"
+        runs = [stage1_dir, run_dir] if cfg.stage == "inject" else [run_dir]
+        metrics_paths = [d / "metrics.jsonl" for d in runs if (d / "metrics.jsonl").is_file()]
+        collected = collect(run_dir, Path(cfg.results_dir), metrics_paths=metrics_paths,
+                            result_name=ev.result_name, row=cfg.row)  # fmt: skip
+        log.info("result collected as %s", collected)
+    return path
+
+
+def run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
+    """Do what ``cfg`` asks in ``run_dir``; returns a summary (paths of what was written)."""
+    # Tiny observation values (decaying buffers, near-zero velocities) become subnormal floats,
+    # which make CPU matmuls and elementwise kernels 10-50x slower; flush them to zero.
+    torch.set_flush_denormal(True)
+    cfg = resolve_hardware(cfg)
+    motions = load_motions(cfg)
+    summary: dict[str, Any] = {"run_dir": str(run_dir)}
+    if cfg.task == "eval":
+        summary["result"] = str(evaluate_checkpoint(cfg, Path(cfg.checkpoint), run_dir, motions))
+        return summary
+    if cfg.stage == "pretrain":
+        final = train_stage(cfg, "pretrain", run_dir, motions)
+    else:
+        init = pretrain_checkpoint(cfg, motions)
+        summary["pretrain_checkpoint"] = str(init)
+        final = train_stage(cfg, "inject", run_dir, motions, init_checkpoint=init)
+    summary["checkpoint"] = str(final)
+    if cfg.evaluate:
+        summary["result"] = str(evaluate_checkpoint(cfg, final, run_dir, motions))
+    return summary
+
+
+# ---------------------------------------------------------------------------- Hydra
+ConfigStore.instance().store(name="pgmt_defaults", node=OmegaConf.create(default_mapping()))
+
+
+@hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
+def main(hydra_cfg: DictConfig) -> None:
+    cfg = parse(OmegaConf.to_container(hydra_cfg, resolve=True))
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    summary = run(cfg, run_dir)
+    for key, value in summary.items():
+        print(f"{key}: {value}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,131 @@
+"""The root config of a run: every subpackage's config plus what the entry point decides.
+
+Field defaults of the subpackage dataclasses are the single source of default values; Hydra
+composes ``conf/`` over `default_mapping()` and `parse` turns the result back into typed
+configs, refusing unknown keys.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from pgmt.config import ConfigError, from_mapping, to_mapping
+from pgmt.envs.config import EnvConfig
+from pgmt.eval.config import EvalConfig
+from pgmt.models.config import PolicyConfig
+from pgmt.motion.config import MotionConfig, SamplerConfig
+from pgmt.rl.config import PPOConfig, TrainerConfig
+from pgmt.sim.config import SimConfig
+from pgmt.terrain.config import CurriculumConfig, ElevationConfig, TerrainConfig
+
+TASKS = ("train", "eval")
+STAGES = ("pretrain", "inject")
+
+
+@dataclass
+class StageIterations:
+    """PPO iterations per training stage (each stage stops at its count, over resumes)."""
+
+    pretrain: int = 10_000
+    """Tracking pretraining (stage 1)."""
+    inject: int = 10_000
+    """Perception injection (stage 2)."""
+
+
+@dataclass
+class RunConfig:
+    """One invocation of ``python -m pgmt.run``."""
+
+    task: str = "train"
+    """``train`` (train up to ``stage``, then evaluate if ``evaluate``) or ``eval`` (evaluate
+    ``checkpoint`` on the matched protocol)."""
+    row: str | None = None
+    """Paper row this run reproduces (set by ``+ablation=NAME``); None for ad-hoc runs."""
+    stage: str = "pretrain"
+    """Last stage to train: ``pretrain`` or ``inject`` (which first needs a pretrain checkpoint)."""
+    seed: int = 0
+    """Base seed of the run (envs, sampler, curricula, policy initialisation)."""
+    device: str = "auto"
+    """``auto`` (CUDA when available, else CPU), ``cpu`` or ``cuda``/``cuda:K``."""
+    backend: str = "auto"
+    """Physics backend: ``auto`` (mjwarp on CUDA, mujoco on CPU), ``mujoco`` or ``mjwarp``."""
+    num_envs: int | None = None
+    """Parallel envs per process; None: 4096 on CUDA, 64 on the CPU."""
+    iterations: StageIterations = field(default_factory=StageIterations)
+    iteration_cap: int | None = None
+    """Upper bound on every stage's iterations, over what rows set (``train=smoke``: 1)."""
+    cpu_budget_minutes: float | None = 4.0
+    """Wall-clock budget per training stage when the run is on the CPU (None: no budget)."""
+    evaluate: bool = False
+    """After training, evaluate the final policy on the matched protocol (rows set this)."""
+    checkpoint: str | None = None
+    """``task=eval``: the policy to evaluate. ``task=train``: resume this checkpoint."""
+    pretrain_checkpoint: str | None = None
+    """Stage-1 checkpoint for ``stage=inject``; None: reuse (or train) the cached one."""
+    cache_dir: str = "runs/cache"
+    """Where stage-1 runs are kept for reuse, keyed by the config that shapes them."""
+    results_dir: str = "ablations/results"
+    """Where a row's evaluation result is collected as ``<row>.json`` (read by pgmt.paper)."""
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    sampler: SamplerConfig = field(default_factory=SamplerConfig)
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
+    elevation: ElevationConfig = field(default_factory=ElevationConfig)
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    """Backend options (``nthread``, ``nconmax``, ``njmax``, ``use_cuda_graph``); backend,
+    device, world count and decimation come from the run and the env config."""
+    env: EnvConfig = field(default_factory=EnvConfig)
+    model: PolicyConfig = field(default_factory=PolicyConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    trainer: TrainerConfig = field(default_factory=TrainerConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+
+    def stage_iterations(self, stage: str) -> int:
+        """PPO iterations of ``stage`` after the cap."""
+        n = getattr(self.iterations, stage)
+        return n if self.iteration_cap is None else min(n, self.iteration_cap)
+
+    def __post_init__(self) -> None:
+        if self.task not in TASKS:
+            raise ConfigError(f"task={self.task!r}; use one of {TASKS}")
+        if self.stage not in STAGES:
+            raise ConfigError(f"stage={self.stage!r}; use one of {STAGES}")
+        if self.task == "eval" and not self.checkpoint:
+            raise ConfigError("task=eval needs checkpoint=PATH (a checkpoint written by training)")
+        if self.num_envs is not None and self.num_envs < 1:
+            raise ConfigError(f"num_envs={self.num_envs}; use at least 1")
+
+
+def default_mapping() -> dict[str, Any]:
+    """The defaults as the plain mapping Hydra composes over."""
+    return to_mapping(RunConfig())
+
+
+def parse(mapping: Mapping[str, Any]) -> RunConfig:
+    """The typed run config of a composed mapping (``hydra`` keys are ignored)."""
+    data = {k: v for k, v in dict(mapping).items() if k != "hydra"}
+    return from_mapping(RunConfig, data)
+
+
+def pretrain_key(cfg: RunConfig) -> str:
+    """Identity of the stage-1 run a config asks for: everything that shapes stage 1.
+
+    Two rows whose stage 1 would train identically (e.g. ``ours`` and ``cnn``) share it.
+    """
+    shaping = {
+        "seed": cfg.seed,
+        "num_envs": cfg.num_envs,
+        "iterations": cfg.stage_iterations("pretrain"),
+        "motion": to_mapping(cfg.motion),
+        "sampler": to_mapping(cfg.sampler),
+        "env": {k: v for k, v in to_mapping(cfg.env).items() if k not in ("stage",)},
+        "model": {k: v for k, v in to_mapping(cfg.model).items() if k not in ("terrain",)},
+        "ppo": to_mapping(cfg.ppo),
+        "trainer": {k: v for k, v in to_mapping(cfg.trainer).items() if k not in ("stage",)},
+    }
+    blob = json.dumps(shaping, sort_keys=True, default=str).encode()
+    return hashlib.sha256(blob).hexdigest()[:12]

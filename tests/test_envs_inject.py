@@ -1,0 +1,109 @@
+"""Stage ``inject``: terrain, elevation maps, 4 reward groups, relaxation and level delays."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from pgmt import rotations as R
+from pgmt.envs import EnvConfig, PositionCorrectionConfig, RandomizationConfig, TrackingEnv
+from pgmt.envs import relaxation as rx
+from pgmt.motion.library import MotionLibrary
+from pgmt.motion.process import process_clip
+from pgmt.motion.testing import synthetic_raw_clip
+from pgmt.terrain import TerrainConfig, generate_terrain
+
+
+@pytest.fixture(scope="module")
+def world():
+    terrain = generate_terrain(
+        TerrainConfig(tile_size_m=4.0, num_levels=3, num_cols=5, border_m=1.0), seed=0
+    )
+    lib = MotionLibrary([process_clip(synthetic_raw_clip(num_frames=300, speed=0.4))])
+    return terrain, lib
+
+
+def make(world, n=5, **kw):
+    terrain, lib = world
+    kw.setdefault("randomization", RandomizationConfig(enabled=False))
+    return TrackingEnv(EnvConfig(num_envs=n, stage="inject", **kw), lib, terrain=terrain)
+
+
+def test_inject_specs_and_groups(world):
+    env = make(world, n=3)
+    assert env.reward_groups == ("upper", "lower", "terrain", "aux")
+    td = env.reset()
+    assert td["obs", "elevation"].shape == (3, 21, 21)
+    assert env.reward_spec.shape == (3, 4)
+    check_env_specs(env)
+
+
+def test_episode_spec_tile_relaxation_and_delay(world):
+    terrain, _ = world
+    env = make(world, n=5)
+    levels = torch.tensor([0, 2, 2, 1, 2])
+    cols = torch.tensor([0, 2, 0, 3, 4])  # flat L0, stairs L2, flat L2, boxes L1, rough L2
+    env.set_episode_specs(torch.arange(5), torch.zeros(5), torch.zeros(5), torch.arange(5),
+                          terrain_levels=levels, terrain_cols=cols)  # fmt: skip
+    env.reset()
+    fam = torch.as_tensor(terrain.tile_family)[levels, cols]
+    assert torch.equal(env.family, fam) and torch.equal(env.level, levels)
+    centre = torch.as_tensor(
+        terrain.tile_center_w(levels.numpy(), cols.numpy()), dtype=torch.float32
+    )
+    torch.testing.assert_close(env.sim.qpos[:, :2], centre, atol=1e-5, rtol=0)
+    # the robot stands on the terrain under its spawn point at the reference height above it
+    ground = torch.as_tensor(terrain.height_at(centre.numpy()), dtype=torch.float32)
+    ref_z = env.reference.read(env.clip_id, env.start_frame).body_pos_w[:, 0, 2]
+    torch.testing.assert_close(env.sim.qpos[:, 2], ref_z + ground, atol=1e-5, rtol=0)
+    # relaxation: only stairs/boxes (and slopes) relax, growing with the level
+    rc = env.cfg.relaxation
+    shift = env.relax_shift["link_ori"][:, 0]
+    expect = torch.tensor([0.0, min(rc.tau_max["link_ori"], 2 * rc.tau_per_level["link_ori"]), 0.0,
+                           rc.tau_per_level["link_ori"], 0.0])  # fmt: skip
+    torch.testing.assert_close(shift, expect)
+    tc = env.cfg.terminations
+    assert env.term_delay.tolist() == [
+        min(tc.delay_max_steps, int(tc.delay_base_steps + tc.delay_per_level_steps * lv))
+        for lv in levels.tolist()
+    ]
+
+
+def test_position_correction_feeds_reference_obs(world):
+    for lam in (0.0, 2.0):
+        env = make(world, n=2, position_correction=PositionCorrectionConfig(lambda_pos=lam))
+        env.set_episode_specs(torch.arange(2), torch.zeros(2), torch.tensor([30, 30]),
+                              torch.arange(2))  # fmt: skip
+        env.reset()
+        # displace robot 1 by 0.3 m sideways and observe again
+        qpos, qvel = env.sim.qpos.clone(), env.sim.qvel.clone()
+        qpos[1, 1] += 0.3
+        env.sim.reset(torch.arange(2), qpos, qvel)
+        state = env._read_state()
+        ref = env._ref
+        yaw = R.yaw_from_quat(ref.fut_root_quat_w)
+        nominal = rx.rotate_xy(ref.fut_root_lin_vel_w[..., :2], -yaw)  # [N, K, 2]
+        obs = env._observe(state, None, push_history=False)["obs", "reference"][..., 58:60]
+        if lam == 0.0:
+            torch.testing.assert_close(obs, nominal)  # pure velocity tracking
+        else:
+            torch.testing.assert_close(obs[0], nominal[0], atol=1e-3, rtol=0)  # on the reference
+            # robot 1 is 0.3 m to the reference's left: the command steers it right (−y)
+            assert (obs[1, :, 1] < nominal[1, :, 1] - 0.05).all()
+        torch.testing.assert_close(state.corrected_vel_xy_w,
+                                   rx.rotate_xy(obs[:, 0], yaw[:, 0]))  # fmt: skip
+
+
+def test_inject_steps_with_curriculum(world):
+    env = make(world, n=4, randomization=RandomizationConfig())
+    td = env.reset()
+    for _ in range(30):
+        td["action"] = torch.zeros(4, 29)
+        out, td = env.step_and_maybe_reset(td)
+        assert torch.isfinite(out["next", "reward"]).all()
+        assert torch.isfinite(td["obs", "elevation"]).all()
+    stats = env.episode_stats()
+    assert "episode/return/terrain" in stats
+    sd = env.state_dict()
+    assert "curriculum" in sd

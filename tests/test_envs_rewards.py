@@ -1,0 +1,251 @@
+"""Each reward term on hand-built states: perfect tracking gives the maximum, a known error gives
+the value worked out by hand; the manager's grouping and skipping."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from envs_helpers import perfect_state, with_robot
+from pgmt import rotations as R
+from pgmt.envs import rewards as rw
+from pgmt.envs.config import RewardConfig, RewardTermConfig
+
+TRACKING = [
+    "upper_link_pos", "upper_link_ori", "upper_link_lin_vel", "upper_link_ang_vel",
+    "upper_joint_pos", "upper_joint_vel", "lower_ta_link_pos", "lower_ta_link_ori",
+    "lower_link_lin_vel", "lower_link_ang_vel", "lower_ta_joint_pos", "lower_joint_vel",
+    "root_ori", "corrected_root_vel", "floating_anchor_pos",
+]  # fmt: skip
+PENALTIES = [
+    "pelvis_vertical_acc", "ee_acc_mismatch", "action_rate", "joint_limit",
+    "undesired_contact", "head_torso_impact", "slip", "stumble", "contact_switching",
+    "contact_force", "recovery_upward_vel",
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("name", TRACKING)
+def test_perfect_tracking_is_one(name):
+    s = perfect_state()
+    torch.testing.assert_close(rw.REWARD_TERMS[name](s), torch.ones(3), atol=1e-5, rtol=0)
+
+
+@pytest.mark.parametrize("name", PENALTIES)
+def test_perfect_tracking_costs_nothing(name):
+    s = perfect_state()
+    torch.testing.assert_close(rw.REWARD_TERMS[name](s), torch.zeros(3), atol=1e-6, rtol=0)
+
+
+def test_contact_terms_at_perfect_state():
+    s = perfect_state()
+    assert torch.equal(rw.ref_contact_match(s), torch.ones(3))
+    assert torch.equal(rw.touchdown_quality(s), torch.zeros(3))  # no touchdown happened
+
+
+def test_every_table_term_has_a_function_and_config():
+    cfg = RewardConfig()
+    assert set(cfg.terms) == set(rw.REWARD_TERMS)
+    assert len(cfg.terms) == 28
+    expected = {  # the paper's table
+        "upper_link_pos": (1.0, "upper"), "upper_link_ori": (1.0, "upper"),
+        "upper_link_lin_vel": (0.5, "upper"), "upper_link_ang_vel": (0.5, "upper"),
+        "upper_joint_pos": (1.0, "upper"), "upper_joint_vel": (0.5, "upper"),
+        "lower_ta_link_pos": (0.5, "lower"), "lower_ta_link_ori": (2.0, "lower"),
+        "lower_link_lin_vel": (0.5, "lower"), "lower_link_ang_vel": (0.5, "lower"),
+        "lower_ta_joint_pos": (0.5, "lower"), "lower_joint_vel": (0.5, "lower"),
+        "root_ori": (0.5, "aux"), "corrected_root_vel": (2.0, "aux"),
+        "floating_anchor_pos": (1.0, "aux"), "recovery_upward_vel": (12.5, "aux"),
+        "pelvis_vertical_acc": (-1e-3, "aux"), "ee_acc_mismatch": (-1e-3, "aux"),
+        "action_rate": (-0.05, "aux"), "joint_limit": (-15.0, "aux"),
+        "undesired_contact": (-0.1, "aux"), "head_torso_impact": (-1e-5, "aux"),
+        "touchdown_quality": (10.0, "terrain"), "ref_contact_match": (1.5, "terrain"),
+        "slip": (-1.0, "terrain"), "stumble": (-20.0, "terrain"),
+        "contact_switching": (-30.0, "terrain"), "contact_force": (-1e-6, "terrain"),
+    }  # fmt: skip
+    assert {k: (v.weight, v.group) for k, v in cfg.terms.items()} == expected
+    for fn in rw.REWARD_TERMS.values():
+        assert fn.__doc__ and len(fn.__doc__) > 30
+
+
+def test_upper_link_pos_known_error_and_root_centric_invariance():
+    s = perfect_state()
+    pos = s.body_pos_w.clone()
+    pos[:, 2, 0] += 0.1  # hand 10 cm off; torso exact -> mean sq err = 0.01 / 2
+    r = rw.upper_link_pos(with_robot(s, body_pos_w=pos))
+    torch.testing.assert_close(r, torch.full((3,), math.exp(-0.005 / 0.09)))
+    # the lower body was not touched
+    torch.testing.assert_close(rw.lower_ta_link_pos(with_robot(s, body_pos_w=pos)), torch.ones(3))
+
+    # moving and turning the whole robot about z changes no body term, only root_ori
+    yaw = torch.tensor([0.3, -1.0, 2.0])
+    qz = R.quat_from_yaw(yaw)[:, None].expand(-1, 5, -1)
+    shift = torch.tensor([1.0, -2.0, 0.0])
+    moved = with_robot(
+        s,
+        body_pos_w=R.quat_apply(qz, s.body_pos_w) + shift,
+        body_quat_w=R.quat_mul(qz, s.body_quat_w),
+        body_lin_vel_w=R.quat_apply(qz, s.body_lin_vel_w),
+        body_ang_vel_w=R.quat_apply(qz, s.body_ang_vel_w),
+    )
+    for name in ["upper_link_pos", "upper_link_ori", "upper_link_lin_vel", "lower_ta_link_ori",
+                 "lower_link_ang_vel"]:  # fmt: skip
+        torch.testing.assert_close(rw.REWARD_TERMS[name](moved), torch.ones(3), atol=1e-5, rtol=0)
+    torch.testing.assert_close(rw.root_ori(moved), torch.exp(-(yaw.abs() ** 2) / 0.16))
+
+
+def test_orientation_and_velocity_known_errors():
+    s = perfect_state()
+    q = s.body_quat_w.clone()
+    dq = R.quat_from_axis_angle(torch.tensor([1.0, 0.0, 0.0]), torch.tensor(0.2))
+    q[:, 1] = R.quat_mul(q[:, 1], dq.expand(3, 4))
+    torch.testing.assert_close(
+        rw.upper_link_ori(with_robot(s, body_quat_w=q)), torch.full((3,), math.exp(-0.02 / 0.16))
+    )
+    v = s.body_lin_vel_w.clone()
+    v[:, 3] += torch.tensor([0.0, 0.6, 0.8])  # |dv| = 1 on one of two lower links
+    torch.testing.assert_close(
+        rw.lower_link_lin_vel(with_robot(s, body_lin_vel_w=v)), torch.full((3,), math.exp(-0.5))
+    )
+    w = s.body_ang_vel_w.clone()
+    w[:, 2, 2] += 2.0
+    torch.testing.assert_close(
+        rw.upper_link_ang_vel(with_robot(s, body_ang_vel_w=w)),
+        torch.full((3,), math.exp(-2.0 / 3.14**2)),
+    )
+
+
+def test_joint_terms_and_relaxation():
+    s = perfect_state()
+    q = s.joint_pos.clone()
+    q[:, 0] += 0.3  # lower joint
+    q[:, 3] -= 0.2  # upper joint
+    qd = s.joint_vel.clone()
+    qd[:, 2] += 1.0
+    t = with_robot(s, joint_pos=q, joint_vel=qd)
+    torch.testing.assert_close(rw.upper_joint_pos(t), torch.full((3,), math.exp(-0.02 / 0.25)))
+    torch.testing.assert_close(rw.lower_ta_joint_pos(t), torch.full((3,), math.exp(-0.045 / 0.25)))
+    torch.testing.assert_close(rw.upper_joint_vel(t), torch.full((3,), math.exp(-0.5 / 25)))
+    # relaxation shift 0.1 rad on joint 0 -> error 0.2; 0.5 rad -> fully forgiven
+    shift = torch.tensor([[0.1, 0.1], [0.5, 0.0], [0.0, 0.0]])
+    t2 = with_robot(t, relax_shift={"joint_pos": shift})
+    expect = torch.tensor([math.exp(-0.02 / 0.25), 1.0, math.exp(-0.045 / 0.25)])
+    torch.testing.assert_close(rw.lower_ta_joint_pos(t2), expect)
+
+
+def test_root_terms_known_errors():
+    s = perfect_state()
+    pos = s.body_pos_w.clone()
+    pos[:, 0, 2] += 0.15  # pelvis 15 cm high (and the whole robot with it)
+    pos[:, 1:, 2] += 0.15
+    t = with_robot(s, body_pos_w=pos)
+    torch.testing.assert_close(
+        rw.floating_anchor_pos(t), torch.full((3,), math.exp(-0.0225 / 0.09))
+    )
+    # the same pelvis on a 0.15 m step is perfect
+    ground = torch.full((3, 5), 0.15)
+    torch.testing.assert_close(rw.floating_anchor_pos(with_robot(t, ground_height=ground)),
+                               torch.ones(3))  # fmt: skip
+    v = s.body_lin_vel_w.clone()
+    v[:, 0, 0] += 0.3
+    torch.testing.assert_close(
+        rw.corrected_root_vel(with_robot(s, body_lin_vel_w=v)),
+        torch.full((3,), math.exp(-0.09 / 0.25)),
+    )
+
+
+def test_recovery_upward_velocity():
+    s = perfect_state()
+    pos = s.body_pos_w.clone()
+    pos[:, 0, 2] = 0.3  # fallen: 0.5 m below the reference pelvis
+    v = torch.zeros(3, 5, 3)
+    v[:, 0, 2] = torch.tensor([0.4, 2.0, -1.0])
+    rec = torch.tensor([True, True, True])
+    t = with_robot(s, body_pos_w=pos, body_lin_vel_w=v, recovering=rec)
+    torch.testing.assert_close(rw.recovery_upward_vel(t), torch.tensor([0.4, 1.0, 0.0]))
+    off = with_robot(t, recovering=torch.tensor([False, True, False]))
+    torch.testing.assert_close(rw.recovery_upward_vel(off), torch.tensor([0.0, 1.0, 0.0]))
+
+
+def test_penalty_terms_known_values():
+    s = perfect_state()
+    v = s.body_lin_vel_w.clone()
+    v[:, 0, 2] += 0.1  # pelvis vertical acceleration 5 m/s^2
+    v[:, 2] += torch.tensor([0.02, 0.0, 0.0])  # hand acceleration 1 m/s^2 vs reference
+    t = with_robot(s, body_lin_vel_w=v)
+    torch.testing.assert_close(rw.pelvis_vertical_acc(t), torch.full((3,), 25.0), rtol=1e-4, atol=0)
+    torch.testing.assert_close(rw.ee_acc_mismatch(t), torch.full((3,), 1.0), rtol=1e-3, atol=1e-3)
+
+    a = torch.zeros(3, 4)
+    a[:, 1] = 0.5
+    torch.testing.assert_close(rw.action_rate(with_robot(s, action=a)), torch.full((3,), 0.25))
+
+    q = s.joint_pos.clone()
+    q[:, 0] = 1.2
+    q[:, 1] = -1.5
+    torch.testing.assert_close(rw.joint_limit(with_robot(s, joint_pos=q)), torch.full((3,), 0.7))
+
+    pos = s.body_pos_w.clone()
+    pos[:, 2, 2] = 0.02  # hand on the ground
+    torch.testing.assert_close(rw.undesired_contact(with_robot(s, body_pos_w=pos)),
+                               torch.ones(3))  # fmt: skip
+
+    pos = s.body_pos_w.clone()
+    pos[:, 1, 2] = 0.05  # torso near the ground, falling at 1 m/s
+    v = s.body_lin_vel_w.clone()
+    v[:, 1, 2] = -1.0
+    f = 15.0 * 1.0 / 0.02
+    torch.testing.assert_close(
+        rw.head_torso_impact(with_robot(s, body_pos_w=pos, body_lin_vel_w=v)),
+        torch.full((3,), f * f),
+    )
+
+
+def test_terrain_contact_terms_known_values():
+    s = perfect_state()
+    # left foot touches down on a 5 cm spread, right foot stays in contact
+    t = with_robot(
+        s,
+        prev_foot_contact=torch.tensor([[False, True]] * 3),
+        touchdown_spread=torch.tensor([[0.05, 0.3]] * 3),
+        prev_phase_time=torch.tensor([[0.04, 0.5]] * 3),
+    )
+    torch.testing.assert_close(rw.touchdown_quality(t), torch.full((3,), math.exp(-1.0)))
+    torch.testing.assert_close(rw.contact_switching(t), torch.ones(3))  # after only 40 ms
+    t = with_robot(s, ref_contacts=torch.tensor([[True, False]] * 3))
+    torch.testing.assert_close(rw.ref_contact_match(t), torch.full((3,), 0.5))
+    v = s.body_lin_vel_w.clone()
+    v[:, 3, :2] = torch.tensor([0.3, 0.4])
+    torch.testing.assert_close(rw.slip(with_robot(s, body_lin_vel_w=v)), torch.full((3,), 0.25))
+    f = s.foot_force_w.clone()
+    f[:, 0] = torch.tensor([300.0, 400.0, 100.0])  # 500 N horizontal vs 100 N vertical
+    t = with_robot(s, foot_force_w=f)
+    torch.testing.assert_close(rw.stumble(t), torch.ones(3))
+    excess = math.sqrt(500.0**2 + 100.0**2) - 400.0
+    torch.testing.assert_close(rw.contact_force(t), torch.full((3,), excess**2))
+
+
+def test_manager_groups_weights_and_skipping():
+    s = perfect_state()
+    cfg = RewardConfig()
+    m1 = rw.RewardManager(cfg, ("upper", "lower", "aux"), dt=0.02)
+    r, terms = m1.compute(s)
+    assert r.shape == (3, 3)
+    assert not any(rw_name in terms for rw_name in ("slip", "touchdown_quality"))
+    # perfect tracking: upper = (1+1+.5+.5+1+.5) * dt ; lower = (.5+2+.5+.5+.5+.5) * dt
+    torch.testing.assert_close(r[:, 0], torch.full((3,), 4.5 * 0.02))
+    torch.testing.assert_close(r[:, 1], torch.full((3,), 4.5 * 0.02))
+    torch.testing.assert_close(r[:, 2], torch.full((3,), 3.5 * 0.02))  # ori + vel + anchor
+    # zero weight: never computed (a term that would raise is skipped)
+    cfg.terms["corrected_root_vel"] = RewardTermConfig(0.0, "aux")
+    m2 = rw.RewardManager(cfg, ("upper", "lower", "aux"), dt=0.02)
+    s2 = with_robot(s, corrected_vel_xy_w=None)
+    assert "corrected_root_vel" not in m2.active_terms
+    r2, _ = m2.compute(s2)
+    torch.testing.assert_close(r2[:, 2], torch.full((3,), 1.5 * 0.02))
+    m4 = rw.RewardManager(RewardConfig(), ("upper", "lower", "terrain", "aux"), dt=0.02)
+    r4, _ = m4.compute(s)
+    torch.testing.assert_close(r4[:, 2], torch.full((3,), 1.5 * 0.02))  # contact match only
+    with pytest.raises(ValueError, match="unknown reward term"):
+        rw.RewardManager(RewardConfig(terms={"nope": RewardTermConfig(1.0, "aux")}), ("aux",), 0.02)

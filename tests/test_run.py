@@ -1,0 +1,94 @@
+"""The entry point: every paper row composes and runs end to end on the CPU (train=smoke)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from pgmt.config import ConfigError
+from pgmt.run import conf_dir, run
+from pgmt.runconfig import parse, pretrain_key
+
+ROWS = sorted(p.stem for p in (conf_dir() / "ablation").glob("*.yaml"))
+
+
+def _compose(overrides: list[str]):
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=overrides)
+    return parse(OmegaConf.to_container(cfg, resolve=False))
+
+
+def test_every_paper_row_has_a_config():
+    assert set(ROWS) == {
+        "pretrain", "ours", "noheight", "cnn", "2glimpse", "fixed", "aggregate_critic", "rgmt",
+    }  # fmt: skip
+
+
+def test_rows_share_stage1_only_when_it_would_train_the_same():
+    keys = {row: pretrain_key(_compose([f"+ablation={row}"])) for row in ROWS}
+    perception_rows = ["ours", "noheight", "cnn", "2glimpse", "fixed"]
+    assert len({keys[r] for r in perception_rows}) == 1  # terrain encoder choice is stage 2 only
+    assert keys["aggregate_critic"] != keys["ours"]  # the critic type shapes stage 1
+    assert keys["pretrain"] == keys["ours"]
+
+
+def test_ablation_overrides_reach_the_typed_config():
+    cnn = _compose(["+ablation=cnn"])
+    assert (cnn.row, cnn.stage, cnn.model.terrain.encoder, cnn.evaluate) == (
+        "cnn",
+        "inject",
+        "cnn",
+        True,
+    )
+    two = _compose(["+ablation=ours", "model.terrain.num_glimpses=2"])
+    assert two.model.terrain.num_glimpses == 2
+
+
+def test_unknown_keys_and_values_fail_with_a_clear_message():
+    with pytest.raises(Exception, match="num_glimpse"):
+        _compose(["model.terrain.num_glimpse=2"])  # Hydra: key not in struct
+    with pytest.raises(ConfigError, match=r"model\.terrain\.encoder='lidar'"):
+        _compose(["model.terrain.encoder=lidar"])
+    with pytest.raises(ConfigError, match="task=eval needs checkpoint"):
+        _compose(["task=eval"])
+
+
+@pytest.fixture(scope="module")
+def shared_cache(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("pretrain_cache")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("row", ROWS)
+def test_every_row_runs_one_smoke_iteration(row, tmp_path, shared_cache):
+    cfg = _compose([
+        f"+ablation={row}", "train=smoke", f"cache_dir={shared_cache}",
+        f"results_dir={tmp_path / 'results'}",
+    ])  # fmt: skip
+    summary = run(cfg, tmp_path)
+    done = json.loads((tmp_path / "stage_done.json").read_text())
+    assert done["stage"] == cfg.stage and done["iteration"] == 1
+    assert Path(summary["checkpoint"]).is_file()
+    for name in ("config.yaml", "git.json", "seeds.json", "motion_set.json", "metrics.jsonl"):
+        assert (tmp_path / name).is_file(), name
+    if cfg.stage == "inject":
+        assert Path(summary["pretrain_checkpoint"]).parent.parent.parent == shared_cache
+
+
+@pytest.mark.slow
+def test_main_command_line_trains_and_writes_its_run_folder(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "pgmt.run", "train=smoke", f"hydra.run.dir={tmp_path}"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "checkpoint:" in out.stdout
+    assert (tmp_path / "learning_curve.png").is_file()
+    records = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert records[-1]["iteration"] == 1 and records[-1]["stage"] == "pretrain"
