@@ -92,3 +92,18 @@ def test_main_command_line_trains_and_writes_its_run_folder(tmp_path):
     assert (tmp_path / "learning_curve.png").is_file()
     records = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
     assert records[-1]["iteration"] == 1 and records[-1]["stage"] == "pretrain"
+
+
+@pytest.mark.slow
+def test_torchrun_two_cpu_ranks_train_one_iteration(tmp_path):
+    """The entry point under torchrun (gloo on the CPU): both ranks step, rank 0 writes."""
+    out = subprocess.run(
+        [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "-m", "pgmt.run",
+         "train=smoke", f"hydra.run.dir={tmp_path}"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    seeds = json.loads((tmp_path / "seeds.json").read_text())
+    assert seeds["world_size"] == 2 and seeds["rank_seeds"] == [0, 1]
+    record = json.loads((tmp_path / "metrics.jsonl").read_text().splitlines()[-1])
+    assert record["env_steps"] == 2 * 4 * 4  # both ranks' envs (4 envs x 4 steps each)

@@ -24,6 +24,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from pgmt.config import to_mapping
+from pgmt.rl.distributed import get_dist_info, init_distributed
 from pgmt.runconfig import RunConfig, default_mapping, parse, pretrain_key
 
 log = logging.getLogger("pgmt.run")
@@ -48,6 +49,8 @@ def resolve_hardware(cfg: RunConfig) -> RunConfig:
     device = cfg.device
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "cuda" and get_dist_info().world_size > 1:
+        device = f"cuda:{get_dist_info().local_rank}"  # one GPU per rank under torchrun
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise RuntimeError(f"device={device!r} but torch sees no CUDA device; use device=cpu")
     backend = cfg.backend
@@ -148,7 +151,6 @@ def train_stage(
     ``init_checkpoint``: the stage-1 checkpoint a stage-2 run starts from.
     """
     from pgmt.models import inject_perception
-    from pgmt.rl.distributed import get_dist_info
     from pgmt.rl.rundir import write_run_info
     from pgmt.rl.trainer import Trainer, latest_checkpoint
 
@@ -319,6 +321,7 @@ def run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
     # Tiny observation values (decaying buffers, near-zero velocities) become subnormal floats,
     # which make CPU matmuls and elementwise kernels 10-50x slower; flush them to zero.
     torch.set_flush_denormal(True)
+    init_distributed()  # a process group when launched by torchrun, nothing otherwise
     cfg = resolve_hardware(cfg)
     motions = load_motions(cfg)
     summary: dict[str, Any] = {"run_dir": str(run_dir)}

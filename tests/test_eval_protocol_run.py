@@ -1,0 +1,97 @@
+"""The matched protocol end to end on the CPU: same episodes for every policy, replayable."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from pgmt.paper import build
+from pgmt.run import conf_dir, run
+from pgmt.runconfig import parse
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow
+
+
+def _compose(overrides: list[str]):
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=overrides)
+    return parse(OmegaConf.to_container(cfg, resolve=False))
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory) -> dict[str, Path]:
+    """Two different stage-1 policies (seeds 0 and 1) from one smoke iteration each."""
+    out = {}
+    for seed in (0, 1):
+        run_dir = tmp_path_factory.mktemp(f"seed{seed}")
+        cfg = _compose(["train=smoke", f"seed={seed}", f"cache_dir={run_dir}/cache"])
+        out[f"seed{seed}"] = Path(run(cfg, run_dir)["checkpoint"])
+    return out
+
+
+def _evaluate(checkpoint: Path, out_dir: Path, spy: list | None = None) -> dict:
+    cfg = _compose([
+        "train=smoke", "task=eval", f"checkpoint={checkpoint}", "eval.horizon_s=0.5",
+        "eval.episodes_per_cell=2", "eval.batch_size=3", f"cache_dir={out_dir}/cache",
+    ])  # fmt: skip
+    if spy is not None:
+        from pgmt.envs.tracking_env import TrackingEnv
+
+        original = TrackingEnv.set_episode_specs
+
+        def record(self, env_ids, **specs):
+            spy.append({k: v.clone() for k, v in specs.items()})
+            return original(self, env_ids, **specs)
+
+        TrackingEnv.set_episode_specs = record
+        try:
+            run(cfg, out_dir)
+        finally:
+            TrackingEnv.set_episode_specs = original
+    else:
+        run(cfg, out_dir)
+    return json.loads((out_dir / "eval_result.json").read_text())
+
+
+def test_two_policies_get_identical_episodes_and_the_same_policy_identical_results(
+    trained, tmp_path
+):
+    specs_a, specs_b = [], []
+    a1 = _evaluate(trained["seed0"], tmp_path / "a1", specs_a)
+    b = _evaluate(trained["seed1"], tmp_path / "b", specs_b)
+    a2 = _evaluate(trained["seed0"], tmp_path / "a2")
+    # 2 families x 2 levels x 2 episodes, in batches of 3 envs (the last one padded)
+    assert len(a1["episodes"]["index"]) == 8 and len(specs_a) == 3
+    for sa, sb in zip(specs_a, specs_b, strict=True):
+        for key in sa:
+            assert torch.equal(sa[key], sb[key]), key
+    assert a1["episodes"]["clip"] == b["episodes"]["clip"]
+    # the same policy twice: bit-identical outcomes and errors
+    for key in ("completed", "length_steps", "body_pos_err_m", "joint_rmse_rad", "contact_tp"):
+        assert a1["episodes"][key] == a2["episodes"][key], key
+    # different policies behave differently on those same episodes
+    assert a1["episodes"]["joint_rmse_rad"] != b["episodes"]["joint_rmse_rad"]
+
+
+def test_a_row_ends_with_evaluation_and_appears_in_the_rebuilt_table(tmp_path):
+    results = tmp_path / "results"
+    cfg = _compose([
+        "+ablation=pretrain", "train=smoke", f"cache_dir={tmp_path}/cache",
+        f"results_dir={results}",
+    ])  # fmt: skip
+    summary = run(cfg, tmp_path / "run")
+    assert Path(summary["result"]).is_file() and (results / "pretrain.json").is_file()
+    build(results, tmp_path / "paper", ROOT / "ablations" / "manifest.yaml")
+    table = (tmp_path / "paper" / "main_table.md").read_text()
+    row = next(line for line in table.splitlines() if "Pretrain" in line)
+    done = json.loads((results / "pretrain.json").read_text())
+    completion = 100.0 * sum(done["episodes"]["completed"]) / len(done["episodes"]["completed"])
+    assert f"{completion:.2f}" in row
+    ours = next(line for line in table.splitlines() if "Ours" in line)
+    assert "missing" in ours.lower() or "—" in ours  # not trained here: shown as missing
