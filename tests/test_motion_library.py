@@ -198,3 +198,12 @@ def test_library_and_sampler_on_cuda_match_cpu(clips, lib):
     assert cid.device.type == "cuda" and (fr < gpu.num_frames[cid]).all()
     s.record(cid, fr, torch.ones(64, dtype=torch.bool, device="cuda"))
     assert s.entropy() <= s.max_entropy()
+
+
+def test_set_id_follows_content_not_just_names(clips):
+    from dataclasses import replace
+
+    same = MotionLibrary(clips).set_id
+    assert MotionLibrary(list(clips)).set_id == same
+    assert MotionLibrary([replace(clips[0], source_hash="other"), clips[1]]).set_id != same
+    assert MotionLibrary(clips[::-1]).set_id != same  # clip ids index the set in order

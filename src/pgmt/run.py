@@ -10,7 +10,6 @@ state, seeds, motion-set id) and survives interruption (checkpoints; rerun to re
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import logging
 from pathlib import Path
@@ -130,13 +129,6 @@ def load_motions(cfg: RunConfig):
     return MotionLibrary.from_config(cfg.motion, device=cfg.device)
 
 
-def motion_set_id(motions) -> str:
-    """Short content id of a motion set: clip names and source hashes."""
-    items = sorted(zip(motions.clip_names, getattr(motions, "source_hashes", motions.clip_names),
-                       strict=True))  # fmt: skip
-    return hashlib.sha256(json.dumps(items).encode()).hexdigest()[:12]
-
-
 # ---------------------------------------------------------------------------- stages
 def stage_done(run_dir: Path) -> dict[str, Any] | None:
     path = run_dir / DONE_FILE
@@ -168,7 +160,7 @@ def train_stage(
     if dist_info.is_main:
         write_run_info(run_dir, resolved, cfg.seed, dist_info.world_size)
         (run_dir / "motion_set.json").write_text(json.dumps({
-            "id": motion_set_id(motions), "dataset": cfg.motion.dataset,
+            "id": motions.set_id, "dataset": cfg.motion.dataset,
             "clips": list(motions.clip_names),
         }, indent=2) + "\n")  # fmt: skip
     trainer_cfg = dataclasses.replace(

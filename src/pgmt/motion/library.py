@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
@@ -70,6 +71,7 @@ class MotionLibrary:
             dict(name=c.name, tags=c.tags, source_format=c.source_format, warnings=c.warnings)
             for c in clips
         ]
+        self.set_id = _motion_set_id(clips)
 
         def cat(attr: str, dtype=torch.float32) -> Tensor:
             return torch.cat([torch.as_tensor(getattr(c, attr)) for c in clips]).to(
@@ -193,3 +195,9 @@ def load_dataset(cfg: MotionConfig, progress: bool = False) -> list[ProcessedCli
         else:
             clips.append(load_clip(entry, cfg))
     return clips
+
+
+def _motion_set_id(clips: Sequence[ProcessedClip]) -> str:
+    """Short content id of a clip set: names, source hashes and robot-model hashes in order."""
+    blob = "\n".join(f"{c.name} {c.source_hash} {c.model_hash}" for c in clips)
+    return hashlib.sha256(blob.encode()).hexdigest()[:12]
