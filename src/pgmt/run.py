@@ -65,7 +65,7 @@ def resolve_hardware(cfg: RunConfig) -> RunConfig:
         torch.set_num_threads(1)
     budget = cfg.cpu_budget_minutes * 60.0 if (on_cpu and cfg.cpu_budget_minutes) else None
     trainer = dataclasses.replace(cfg.trainer, time_budget_s=cfg.trainer.time_budget_s or budget)
-    if on_cpu and budget:
+    if on_cpu and budget and cfg.task == "train":
         log.info(
             "no GPU in use: training on the CPU (%s backend, %d envs) for at most %.1f min per "
             "stage (cpu_budget_minutes=%s; device=cuda for real training)",
