@@ -48,7 +48,9 @@ def test_matrix_roundtrip_and_canonical():
     q180 = _t(np.array([[0.0, 1, 0, 0], [0.0, 0, 1, 0], [0.0, 0, 0, 1], [1e-8, 0.6, 0.8, 0]]))
     q180 = R.quat_normalize(q180)
     back = R.matrix_to_quat(R.quat_to_matrix(q180))
-    assert torch.allclose(R.quat_angle_between(back, q180), torch.zeros(4, dtype=torch.float64), atol=1e-6)
+    assert torch.allclose(
+        R.quat_angle_between(back, q180), torch.zeros(4, dtype=torch.float64), atol=1e-6
+    )
 
 
 def test_rotvec_roundtrip_matches_mujoco_subquat():
@@ -60,14 +62,20 @@ def test_rotvec_roundtrip_matches_mujoco_subquat():
         np.testing.assert_allclose(rel[i], ref, atol=1e-9)
     rv = _t(RNG.normal(size=(50, 3)))
     rv = rv / rv.norm(dim=-1, keepdim=True) * torch.rand(50, 1, dtype=torch.float64) * 3.1
-    np.testing.assert_allclose(R.quat_to_rotvec(R.quat_from_rotvec(rv)).numpy(), rv.numpy(), atol=1e-9)
+    np.testing.assert_allclose(
+        R.quat_to_rotvec(R.quat_from_rotvec(rv)).numpy(), rv.numpy(), atol=1e-9
+    )
     tiny = _t(np.array([[1e-9, 0, 0]]))
-    np.testing.assert_allclose(R.quat_to_rotvec(R.quat_from_rotvec(tiny)).numpy(), tiny.numpy(), atol=1e-15)
+    np.testing.assert_allclose(
+        R.quat_to_rotvec(R.quat_from_rotvec(tiny)).numpy(), tiny.numpy(), atol=1e-15
+    )
 
 
 def test_yaw_and_slerp():
     yaw = _t(np.array([0.3, -2.0, 3.0]))
-    np.testing.assert_allclose(R.yaw_from_quat(R.quat_from_yaw(yaw)).numpy(), yaw.numpy(), atol=1e-12)
+    np.testing.assert_allclose(
+        R.yaw_from_quat(R.quat_from_yaw(yaw)).numpy(), yaw.numpy(), atol=1e-12
+    )
     # yaw is unchanged by a pitch applied in the body frame
     pitch = R.quat_from_axis_angle(_t(np.array([0.0, 1, 0])), _t(np.array(0.4)))
     tilted = R.quat_mul(R.quat_from_yaw(yaw), pitch)

@@ -134,6 +134,18 @@ def privileged_layout(num_bodies: int, num_joints: int = 29, num_families: int =
     return out
 
 
+def _rotate_inverse_rows(v_w: Tensor, rot: Tensor) -> Tensor:
+    """``R^T v`` for ``v_w [N, M, 3]`` and ``rot [N, 3, 3]`` -> ``[N, M, 3]``, element-wise.
+
+    Bit-identical to ``(v_w.unsqueeze(-1) * rot.unsqueeze(1)).sum(-2)`` (same products, summed
+    in the same order from +0) without the ``[N, M, 3, 3]`` temporary and its strided reduction.
+    """
+    r = rot.unsqueeze(1)  # [N, 1, 3, 3]
+    out = (v_w[..., 0:1] * r[:, :, 0]).add_(0.0)  # 0 + p0: -0.0 becomes +0.0, as in sum()
+    out.add_(v_w[..., 1:2] * r[:, :, 1])
+    return out.add_(v_w[..., 2:3] * r[:, :, 2])
+
+
 def privileged(
     state: TrackingState,
     rot: Tensor,
@@ -161,7 +173,7 @@ def privileged(
         dim=1,
     )  # [N, 2, 3]
     v_w = torch.cat((rel, err, vel), dim=1)  # [N, 2B + 2, 3]
-    v_b = (v_w.unsqueeze(-1) * rot.unsqueeze(1)).sum(-2)  # R^T v, element-wise
+    v_b = _rotate_inverse_rows(v_w, rot)  # R^T v
     dq = R.quat_mul(R.quat_conj(state.body_quat_w), state.ref_body_quat_anchored_w)  # [N, B, 4]
     ori_err = 2.0 * torch.where(dq[..., :1] < 0, -dq[..., 1:], dq[..., 1:])
     dt = v_b.dtype

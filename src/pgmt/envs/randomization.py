@@ -89,6 +89,20 @@ def symmetric(u: Tensor, half_range: float) -> Tensor:
     return (2.0 * u - 1.0) * half_range
 
 
+_CONSTANTS: dict[tuple, Tensor] = {}
+
+
+def _constant(values: tuple[float, ...], device: torch.device) -> Tensor:
+    """``torch.tensor(values)`` (float32) on ``device``, built once per (values, device); callers
+    must not write to it."""
+    key = (values, str(device))
+    t = _CONSTANTS.get(key)
+    if t is None:
+        t = torch.tensor(values, dtype=torch.float32, device=device)
+        _CONSTANTS[key] = t
+    return t
+
+
 @dataclass
 class EpisodeDraws:
     """The per-episode randomisation of ``M`` starting episodes."""
@@ -133,8 +147,8 @@ def draw_episode(
     fr, mass, com, delay, bias, push, init_q, init_root = torch.split(u, sizes, dim=-1)
     d_lo, d_hi = cfg.action_delay_steps
     p_lo, p_hi = cfg.push_interval_s
-    init_scale = torch.tensor(
-        [cfg.init_root_pos_xy] * 2 + [cfg.init_root_yaw] + [cfg.init_root_vel] * 6, device=dev
+    init_scale = _constant(
+        (cfg.init_root_pos_xy,) * 2 + (cfg.init_root_yaw,) + (cfg.init_root_vel,) * 6, dev
     )
     return EpisodeDraws(
         friction=uniform_range(fr[:, 0], *cfg.friction),
@@ -154,7 +168,7 @@ def draw_episode(
 def push_velocity(seed: Tensor, step: Tensor, cfg: RandomizationConfig) -> Tensor:
     """``[N, 3]`` root velocity change (m/s) of a push at episode step ``step [N]``."""
     u = counter_uniform(seed, step, PURPOSE["push_vel"], 3)
-    scale = torch.tensor([cfg.push_vel_xy, cfg.push_vel_xy, cfg.push_vel_z], device=seed.device)
+    scale = _constant((cfg.push_vel_xy, cfg.push_vel_xy, cfg.push_vel_z), seed.device)
     return symmetric(u, 1.0) * scale
 
 

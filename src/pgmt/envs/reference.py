@@ -36,6 +36,18 @@ class ReferenceSample:
     root_rot_w: Tensor  # [N, 3, 3] rotation matrix of the current root (anchor) orientation
 
 
+@dataclass
+class ReferenceFrame:
+    """Reference state at frames ``f`` only (no future frames): an episode's first state."""
+
+    body_pos_w: Tensor  # [N, B, 3] clip frame (no world placement yet)
+    body_quat_w: Tensor  # [N, B, 4]
+    body_lin_vel_w: Tensor  # [N, B, 3]
+    body_ang_vel_w: Tensor  # [N, B, 3]
+    joint_pos: Tensor  # [N, J]
+    joint_vel: Tensor  # [N, J]
+
+
 class ReferenceReader:
     """Reads ``ReferenceSample``s of a ``MotionLibrary`` for per-env clips and frames."""
 
@@ -50,6 +62,26 @@ class ReferenceReader:
         self._root_quat = motions.body_quat_w[:, 0].contiguous()  # [F, 4]
         self._root_lin_vel = motions.body_lin_vel_w[:, 0].contiguous()  # [F, 3]
         self._root_rot = R.quat_to_matrix(self._root_quat)  # [F, 3, 3], computed once
+
+    def read_frame(self, clip_ids: Tensor, frames: Tensor) -> ReferenceFrame:
+        """The fields of ``read(clip_ids, frames)`` at the current frame that a reset needs
+        (same values; skips the future frames, contacts and rotation matrix)."""
+        m = self.motions
+        if not self.integer:
+            c = m.query(clip_ids, frames)
+            return ReferenceFrame(c.body_pos_w, c.body_quat_w, c.body_lin_vel_w,
+                                  c.body_ang_vel_w, c.joint_pos, c.joint_vel)  # fmt: skip
+        last = m.num_frames[clip_ids] - 1
+        g = m.offsets[clip_ids] + torch.minimum(frames.long(), last).clamp_min(0)  # [N]
+        sel = torch.index_select
+        return ReferenceFrame(
+            body_pos_w=sel(m.body_pos_w, 0, g),
+            body_quat_w=sel(m.body_quat_w, 0, g),
+            body_lin_vel_w=sel(m.body_lin_vel_w, 0, g),
+            body_ang_vel_w=sel(m.body_ang_vel_w, 0, g),
+            joint_pos=sel(m.joint_pos, 0, g),
+            joint_vel=sel(m.joint_vel, 0, g),
+        )
 
     def read(self, clip_ids: Tensor, frames: Tensor) -> ReferenceSample:
         """Sample for ``clip_ids [N]`` at ``frames [N]`` (long on the integer path, else float)."""
@@ -72,18 +104,20 @@ class ReferenceReader:
         fk = torch.minimum(f.unsqueeze(-1) + self.offsets, last.unsqueeze(-1)).clamp_min(0)
         g = m.offsets[clip_ids].unsqueeze(-1) + fk  # [N, K] global frame indices
         g0 = g[:, 0]
+        gf = g.reshape(-1)
+        sel = torch.index_select  # one gather per field (cheaper per call than tensor indexing)
         return ReferenceSample(
-            body_pos_w=m.body_pos_w[g0],
-            body_quat_w=m.body_quat_w[g0],
-            body_lin_vel_w=m.body_lin_vel_w[g0],
-            body_ang_vel_w=m.body_ang_vel_w[g0],
-            joint_pos=m.joint_pos[g0],
-            joint_vel=m.joint_vel[g0],
-            contacts=m.contacts[g0],
+            body_pos_w=sel(m.body_pos_w, 0, g0),
+            body_quat_w=sel(m.body_quat_w, 0, g0),
+            body_lin_vel_w=sel(m.body_lin_vel_w, 0, g0),
+            body_ang_vel_w=sel(m.body_ang_vel_w, 0, g0),
+            joint_pos=sel(m.joint_pos, 0, g0),
+            joint_vel=sel(m.joint_vel, 0, g0),
+            contacts=sel(m.contacts, 0, g0),
             at_end=at_end,
-            fut_joint_pos=m.joint_pos[g],
-            fut_joint_vel=m.joint_vel[g],
-            fut_root_quat_w=self._root_quat[g],
-            fut_root_lin_vel_w=self._root_lin_vel[g],
-            root_rot_w=self._root_rot[g0],
+            fut_joint_pos=sel(m.joint_pos, 0, gf).view(*g.shape, -1),
+            fut_joint_vel=sel(m.joint_vel, 0, gf).view(*g.shape, -1),
+            fut_root_quat_w=sel(self._root_quat, 0, gf).view(*g.shape, 4),
+            fut_root_lin_vel_w=sel(self._root_lin_vel, 0, gf).view(*g.shape, 3),
+            root_rot_w=sel(self._root_rot, 0, g0),
         )

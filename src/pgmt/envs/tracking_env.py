@@ -218,6 +218,28 @@ class TrackingEnv(EnvBase):
         else:
             super().__setattr__(name, value)
 
+    def _native_autoreset_set_invalid_next_observation(self, tensordict: TensorDictBase) -> dict:
+        """TorchRL's hook (same result): the ``next`` observations copied for the root, and
+        NaN in ``next`` where an env is done. On the CPU a step in which no env is done skips
+        the ``where`` passes (the ``next`` observations would come out unchanged)."""
+        if self.device.type != "cpu":
+            return super()._native_autoreset_set_invalid_next_observation(tensordict)
+        next_td = tensordict.get("next")
+        done = None
+        for key in self.done_keys:
+            value = next_td.get(key)
+            done = value if done is None else done | value
+        if done is None:
+            return {}
+        if bool(done.any()):
+            return super()._native_autoreset_set_invalid_next_observation(tensordict)
+        out = {}
+        for key in self._observation_keys_step_mdp:
+            obs = next_td.get(key, None)
+            if isinstance(obs, Tensor):
+                out[key] = obs.clone()
+        return out
+
     # ---- specs ---------------------------------------------------------------------------------
     def _make_specs(self) -> None:
         n, k, dev = self.cfg.num_envs, self.num_future, self.device
@@ -608,7 +630,7 @@ class TrackingEnv(EnvBase):
             self.sim.set_body_com(ids, com)
 
         # initial state: on the reference (perturbed), or from the recovery pool
-        ref = self.reference.read(clip, start)
+        ref = self.reference.read_frame(clip, start)  # the first frame only
         ref_root_w = ref.body_pos_w[:, 0]
         ref_root_quat_w = ref.body_quat_w[:, 0]
         ref_root_xy = ref_root_w[:, :2]

@@ -226,13 +226,21 @@ class BatchedSim(ABC):
             raise TypeError(f"env_ids has dtype {env_ids.dtype}; pass torch.long indices")
         if env_ids.dim() != 1:
             raise ValueError(f"env_ids must be 1-D [M], got shape {tuple(env_ids.shape)}")
-        if env_ids.numel():
-            lo, hi = int(env_ids.min()), int(env_ids.max())
+        m = env_ids.numel()
+        if m:
+            # fast path: strictly increasing ids (e.g. from ``nonzero``) are duplicate-free and
+            # bounded by their first and last entries (no sort for ``unique``)
+            if m == 1 or bool((env_ids[1:] > env_ids[:-1]).all()):
+                lo, hi = int(env_ids[0]), int(env_ids[-1])
+                unique = True
+            else:
+                lo, hi = int(env_ids.min()), int(env_ids.max())
+                unique = None
             if lo < 0 or hi >= self.num_worlds:
                 raise ValueError(
                     f"env_ids out of range [{lo}, {hi}]: valid ids are 0..{self.num_worlds - 1}"
                 )
-            if torch.unique(env_ids).numel() != env_ids.numel():
+            if unique is None and torch.unique(env_ids).numel() != m:
                 raise ValueError("env_ids contains duplicates; pass each world once")
         return env_ids
 
