@@ -2,8 +2,7 @@
 
 An episode's draws therefore depend on nothing else — not on which other envs reset, not on
 the policy's actions, not on the env slot — so an evaluation episode replays exactly under
-another policy given the same episode seed. The hash is the 32-bit "lowbias32" integer mixer
-(Chris Wellons' hash-prospector constants), evaluated in int64 without overflow on any device.
+another policy given the same episode seed. The mixer is `pgmt.hashing.hash32`.
 """
 
 from __future__ import annotations
@@ -14,10 +13,8 @@ import torch
 from torch import Tensor
 
 from pgmt.envs.config import RandomizationConfig
-
-_M32 = 0xFFFFFFFF
-_C1 = 0x7FEB352D
-_C2 = 0x846CA68B
+from pgmt.hashing import M32 as _M32
+from pgmt.hashing import hash32, uniform
 
 PURPOSE = {
     "episode": 1,  # every per-episode draw (see draw_episode for the split)
@@ -26,24 +23,6 @@ PURPOSE = {
     "episode_seed": 11,
     "recovery": 12,
 }
-
-
-def _mul32(x: Tensor, c: int) -> Tensor:
-    """(x · c) mod 2³² for 0 <= x < 2³² in int64 without overflow: c's top bit is added as
-    ``(x & 1) << 31`` (x · 2³¹ mod 2³²), the rest (< 2³¹) multiplies directly."""
-    if c < (1 << 31):
-        return (x * c) & _M32
-    return (x * (c - (1 << 31)) + ((x & 1) << 31)) & _M32
-
-
-def hash32(x: Tensor) -> Tensor:
-    """lowbias32 of the low 32 bits of ``x`` (int64) -> int64 in [0, 2³²)."""
-    x = x & _M32
-    x = x ^ (x >> 16)
-    x = _mul32(x, _C1)
-    x = x ^ (x >> 15)
-    x = _mul32(x, _C2)
-    return x ^ (x >> 16)
 
 
 _INDEX_HASH: dict[tuple[int, str], Tensor] = {}
@@ -76,7 +55,7 @@ def counter_hash(seed: Tensor, step: Tensor | int, purpose: int, num: int) -> Te
 
 def counter_uniform(seed: Tensor, step: Tensor | int, purpose: int, num: int) -> Tensor:
     """``[N, num]`` float32 uniforms in [0, 1) (24-bit resolution), see ``counter_hash``."""
-    return (counter_hash(seed, step, purpose, num) >> 8).to(torch.float32) * (1.0 / (1 << 24))
+    return uniform(counter_hash(seed, step, purpose, num))
 
 
 def uniform_range(u: Tensor, low: float, high: float) -> Tensor:

@@ -23,26 +23,12 @@ import math
 import torch
 from torch import Tensor
 
+from pgmt.hashing import M32 as _M32
+from pgmt.hashing import hash32, uniform_open
 from pgmt.terrain.config import ElevationConfig
 from pgmt.terrain.generator import Terrain
 
-_M32 = 0xFFFFFFFF
 _STREAM_NOISE_A, _STREAM_NOISE_B, _STREAM_DROP, _STREAM_OFFSET, _STREAM_DELAY = range(5)
-
-
-def _mix32(x: Tensor) -> Tensor:
-    """32-bit integer hash (int64 tensors holding values in [0, 2^32)); no int64 overflow."""
-    x = x & _M32
-    x = x ^ (x >> 16)
-    x = (x * 0x7FEB352D) & _M32
-    x = x ^ (x >> 15)
-    x = (x * 0x68E31DA5) & _M32
-    return x ^ (x >> 16)
-
-
-def _uniform(h: Tensor) -> Tensor:
-    """Float32 uniforms in (0, 1) from 32-bit hashes."""
-    return ((h >> 8).to(torch.float32) + 0.5) * (1.0 / (1 << 24))
 
 
 class HeightGrid:
@@ -122,8 +108,8 @@ class ElevationMap:
         ) * cfg.resolution_m
         gy, gx = torch.meshgrid(k, k, indexing="ij")  # y_b along rows, x_b along columns
         self.grid_xy_b = torch.stack([gx, gy], dim=-1)  # [S, S, 2] robot-frame (x, y) offsets (m)
-        self._seed32 = int(_mix32(torch.tensor(int(seed) & _M32)).item())
-        self._cell_hash = _mix32(torch.arange(s * s, device=self.device) + 0x51ED27)  # [S*S]
+        self._seed32 = int(hash32(torch.tensor(int(seed) & _M32)).item())
+        self._cell_hash = hash32(torch.arange(s * s, device=self.device) + 0x51ED27)  # [S*S]
         n = num_envs
         self._episode_key = torch.zeros(n, dtype=torch.long, device=self.device)  # [N] 32-bit
         self._reset_count = torch.zeros(n, dtype=torch.long, device=self.device)
@@ -149,13 +135,13 @@ class ElevationMap:
             episode_ids = env_ids + self.num_envs * self._reset_count[env_ids]
         episode_ids = episode_ids.to(self.device, torch.long)
         self._reset_count[env_ids] += 1
-        key = _mix32(_mix32(self._seed32 + (episode_ids & _M32)) ^ ((episode_ids >> 32) & _M32))
+        key = hash32(hash32(self._seed32 + (episode_ids & _M32)) ^ ((episode_ids >> 32) & _M32))
         self._episode_key[env_ids] = key
         self.frame[env_ids] = 0
         cfg = self.cfg
-        u_off = _uniform(_mix32(key ^ _mix32(torch.full_like(key, _STREAM_OFFSET + 0xABC))))
+        u_off = uniform_open(hash32(key ^ hash32(torch.full_like(key, _STREAM_OFFSET + 0xABC))))
         self.offset_m[env_ids] = (2 * u_off - 1) * cfg.offset_max_m
-        u_del = _uniform(_mix32(key ^ _mix32(torch.full_like(key, _STREAM_DELAY + 0xDE1))))
+        u_del = uniform_open(hash32(key ^ hash32(torch.full_like(key, _STREAM_DELAY + 0xDE1))))
         span = cfg.delay_max_frames - cfg.delay_min_frames + 1
         self.delay_frames[env_ids] = cfg.delay_min_frames + (u_del * span).long().clamp(
             max=span - 1
@@ -185,18 +171,18 @@ class ElevationMap:
         cfg = self.cfg
         n, s = self.num_envs, cfg.size
         clean = self.sample_clean(anchor_pos_w, yaw)  # [N, S, S]
-        frame_key = _mix32(self._episode_key ^ _mix32(self.frame + 0x2545F491))  # [N]
+        frame_key = hash32(self._episode_key ^ hash32(self.frame + 0x2545F491))  # [N]
 
-        def cell_uniform(stream: int) -> Tensor:  # [N, S, S]
-            h = _mix32(frame_key[:, None] ^ _mix32(self._cell_hash + stream * 0x9E3779B1)[None])
-            return _uniform(h).view(n, s, s)
+        def celluniform_open(stream: int) -> Tensor:  # [N, S, S]
+            h = hash32(frame_key[:, None] ^ hash32(self._cell_hash + stream * 0x9E3779B1)[None])
+            return uniform_open(h).view(n, s, s)
 
         m = clean + self.offset_m[:, None, None]
         if cfg.noise_std_m > 0:
-            u1, u2 = cell_uniform(_STREAM_NOISE_A), cell_uniform(_STREAM_NOISE_B)
+            u1, u2 = celluniform_open(_STREAM_NOISE_A), celluniform_open(_STREAM_NOISE_B)
             m = m + cfg.noise_std_m * torch.sqrt(-2 * torch.log(u1)) * torch.cos(2 * math.pi * u2)
         if cfg.dropout_prob > 0:
-            valid = cell_uniform(_STREAM_DROP) >= cfg.dropout_prob
+            valid = celluniform_open(_STREAM_DROP) >= cfg.dropout_prob
         else:
             valid = torch.ones_like(m, dtype=torch.bool)
         m = torch.where(valid, m, torch.full_like(m, cfg.missing_value))
