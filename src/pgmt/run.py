@@ -10,8 +10,10 @@ state, seeds, motion-set id) and survives interruption (checkpoints; rerun to re
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import logging
+import os
 from pathlib import Path
 from typing import Any
 
@@ -92,6 +94,11 @@ def build_env(cfg: RunConfig, stage: str, motions, seed: int):
     from pgmt.terrain import ElevationMap, TerrainCurriculum, generate_terrain
 
     env_cfg = dataclasses.replace(cfg.env, stage=stage, seed=seed)
+    if stage == "pretrain" and env_cfg.recovery.enabled and env_cfg.recovery.pool_path is None:
+        pool = recovery_pool(cfg)
+        env_cfg = dataclasses.replace(
+            env_cfg, recovery=dataclasses.replace(env_cfg.recovery, pool_path=str(pool))
+        )
     terrain = generate_terrain(cfg.terrain, seed=seed) if stage == "inject" else None
     sim = make_sim_from_config(cfg.sim, build_scene(terrain))
     sampler = (
@@ -105,6 +112,22 @@ def build_env(cfg: RunConfig, stage: str, motions, seed: int):
         elevation = ElevationMap(terrain, cfg.elevation, cfg.num_envs, cfg.device, seed)
     return TrackingEnv(env_cfg, motions, sim=sim, terrain=terrain, sampler=sampler,
                        curriculum=curriculum, elevation=elevation)  # fmt: skip
+
+
+def recovery_pool(cfg: RunConfig) -> Path:
+    """The offline pool of post-fall states for the recovery curriculum, built once per seed and
+    robot model into ``cache_dir`` (about 5 s of CPU simulation)."""
+    from pgmt.envs.recovery import build_recovery_pool
+    from pgmt.robot import g1_mjcf_path
+
+    model_id = hashlib.sha256(g1_mjcf_path().read_bytes()).hexdigest()[:8]
+    path = Path(cfg.cache_dir) / f"recovery_pool-g1{model_id}-seed{cfg.seed}.npz"
+    if not path.is_file():
+        log.info("building the recovery pool (post-fall states) into %s", path)
+        tmp = path.with_name(f"{path.stem}.rank{get_dist_info().rank}.tmp.npz")
+        build_recovery_pool(seed=cfg.seed).save(tmp)
+        os.replace(tmp, path)  # atomic: ranks building the same pool never see half a file
+    return path
 
 
 def build_policy_for(cfg: RunConfig, env, stage: str):
