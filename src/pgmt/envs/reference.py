@@ -18,25 +18,6 @@ from pgmt import rotations as R
 
 
 @dataclass
-class ReferenceSample:
-    """Reference at frames ``f`` (current, ``[N, ...]``) and ``f + 2^k − 1`` (``[N, K, ...]``)."""
-
-    body_pos_w: Tensor  # [N, B, 3] clip frame (no world placement yet)
-    body_quat_w: Tensor  # [N, B, 4]
-    body_lin_vel_w: Tensor  # [N, B, 3]
-    body_ang_vel_w: Tensor  # [N, B, 3]
-    joint_pos: Tensor  # [N, J]
-    joint_vel: Tensor  # [N, J]
-    contacts: Tensor  # [N, 2] bool
-    at_end: Tensor  # [N] bool
-    fut_joint_pos: Tensor  # [N, K, J]
-    fut_joint_vel: Tensor  # [N, K, J]
-    fut_root_quat_w: Tensor  # [N, K, 4]
-    fut_root_lin_vel_w: Tensor  # [N, K, 3]
-    root_rot_w: Tensor  # [N, 3, 3] rotation matrix of the current root (anchor) orientation
-
-
-@dataclass
 class ReferenceFrame:
     """Reference state at frames ``f`` only (no future frames): an episode's first state."""
 
@@ -46,6 +27,19 @@ class ReferenceFrame:
     body_ang_vel_w: Tensor  # [N, B, 3]
     joint_pos: Tensor  # [N, J]
     joint_vel: Tensor  # [N, J]
+
+
+@dataclass
+class ReferenceSample(ReferenceFrame):
+    """Reference at frames ``f`` (current, ``[N, ...]``) and ``f + 2^k − 1`` (``[N, K, ...]``)."""
+
+    contacts: Tensor  # [N, 2] bool
+    at_end: Tensor  # [N] bool
+    fut_joint_pos: Tensor  # [N, K, J]
+    fut_joint_vel: Tensor  # [N, K, J]
+    fut_root_quat_w: Tensor  # [N, K, 4]
+    fut_root_lin_vel_w: Tensor  # [N, K, 3]
+    root_rot_w: Tensor  # [N, 3, 3] rotation matrix of the current root (anchor) orientation
 
 
 class ReferenceReader:
@@ -72,8 +66,14 @@ class ReferenceReader:
             return ReferenceFrame(c.body_pos_w, c.body_quat_w, c.body_lin_vel_w,
                                   c.body_ang_vel_w, c.joint_pos, c.joint_vel)  # fmt: skip
         last = m.num_frames[clip_ids] - 1
-        g = m.offsets[clip_ids] + torch.minimum(frames.long(), last).clamp_min(0)  # [N]
-        sel = torch.index_select
+        return self._gather_frame(
+            m.offsets[clip_ids] + torch.minimum(frames.long(), last).clamp_min(0)
+        )
+
+    def _gather_frame(self, g: Tensor) -> ReferenceFrame:
+        """The current-frame fields at global frame indices ``g [N]``."""
+        m = self.motions
+        sel = torch.index_select  # one gather per field (cheaper per call than tensor indexing)
         return ReferenceFrame(
             body_pos_w=sel(m.body_pos_w, 0, g),
             body_quat_w=sel(m.body_quat_w, 0, g),
@@ -105,14 +105,10 @@ class ReferenceReader:
         g = m.offsets[clip_ids].unsqueeze(-1) + fk  # [N, K] global frame indices
         g0 = g[:, 0]
         gf = g.reshape(-1)
-        sel = torch.index_select  # one gather per field (cheaper per call than tensor indexing)
+        sel = torch.index_select
+        cur = self._gather_frame(g0)
         return ReferenceSample(
-            body_pos_w=sel(m.body_pos_w, 0, g0),
-            body_quat_w=sel(m.body_quat_w, 0, g0),
-            body_lin_vel_w=sel(m.body_lin_vel_w, 0, g0),
-            body_ang_vel_w=sel(m.body_ang_vel_w, 0, g0),
-            joint_pos=sel(m.joint_pos, 0, g0),
-            joint_vel=sel(m.joint_vel, 0, g0),
+            **vars(cur),
             contacts=sel(m.contacts, 0, g0),
             at_end=at_end,
             fut_joint_pos=sel(m.joint_pos, 0, gf).view(*g.shape, -1),
