@@ -10,7 +10,8 @@ from pgmt import rotations as R
 from pgmt.envs.state import BodyLayout, TrackingState
 
 # bodies: 0 pelvis (anchor), 1 torso (upper), 2 hand (upper, ee), 3 left foot, 4 right foot
-# (lower, feet, ee); joints: 0, 1 lower; 2, 3 upper.
+# (lower, feet, ee); joints: 0, 1 lower; 2, 3 upper. Undesired contacts and impacts: pelvis and
+# torso (hands and feet may touch the ground).
 
 
 def toy_layout() -> BodyLayout:
@@ -23,8 +24,8 @@ def toy_layout() -> BodyLayout:
         lower_joints=L(0, 1),
         feet=L(3, 4),
         end_effectors=L(2, 3, 4),
-        undesired_contact_bodies=L(1, 2),
-        impact_bodies=L(1),
+        undesired_contact_bodies=L(0, 1),
+        impact_bodies=L(0, 1),
         joint_limits=torch.tensor([[-1.0, 1.0]] * 4),
         default_joint_pos=torch.tensor([0.1, -0.1, 0.2, 0.0]),
     )
@@ -53,6 +54,13 @@ def random_reference(n: int, seed: int = 0) -> dict[str, torch.Tensor]:
     )
 
 
+def _feet_only_forces(n: int) -> torch.Tensor:
+    """``[n, 5, 3]`` ground forces: 150 N up on each foot, nothing on the other bodies."""
+    f = torch.zeros(n, 5, 3)
+    f[:, 3:, 2] = 150.0
+    return f
+
+
 def perfect_state(n: int = 3, seed: int = 0, **overrides) -> TrackingState:
     """Robot exactly on its reference, zero actions, feet in contact matching the reference."""
     ref = random_reference(n, seed)
@@ -66,6 +74,7 @@ def perfect_state(n: int = 3, seed: int = 0, **overrides) -> TrackingState:
         prev_action=torch.zeros(n, 4),
         ground_height=torch.zeros(n, 5),
         foot_force_w=torch.tensor([0.0, 0.0, 150.0]).expand(n, 2, 3).clone(),
+        body_contact_force_w=_feet_only_forces(n),
         foot_contact=torch.ones(n, 2, dtype=torch.bool),
         prev_foot_contact=torch.ones(n, 2, dtype=torch.bool),
         prev_phase_time=torch.full((n, 2), 0.5),

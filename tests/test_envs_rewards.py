@@ -186,20 +186,38 @@ def test_penalty_terms_known_values():
     q[:, 1] = -1.5
     torch.testing.assert_close(rw.joint_limit(with_robot(s, joint_pos=q)), torch.full((3,), 0.7))
 
+    # ground forces (N): world 0 torso 0.5 N (below the 1 N threshold) and hand 300 N (allowed);
+    # world 1 pelvis (3, 4, 0) -> 5 N and torso 1000 N; world 2 pelvis 100 N up
+    f = s.body_contact_force_w.clone()
+    f[0, 1] = torch.tensor([0.0, 0.0, 0.5])
+    f[0, 2] = torch.tensor([0.0, 0.0, 300.0])
+    f[1, 0] = torch.tensor([3.0, 4.0, 0.0])
+    f[1, 1] = torch.tensor([0.0, 600.0, 800.0])
+    f[2, 0] = torch.tensor([0.0, 0.0, 100.0])
+    t = with_robot(s, body_contact_force_w=f)
+    torch.testing.assert_close(rw.undesired_contact(t), torch.tensor([0.0, 2.0, 1.0]))
+    torch.testing.assert_close(
+        rw.undesired_contact(t, threshold=0.1), torch.tensor([1.0, 2.0, 1.0])
+    )
+    torch.testing.assert_close(
+        rw.head_torso_impact(t), torch.tensor([0.25, 25.0 + 1e6, 1e4]), rtol=1e-6, atol=0
+    )
+    torch.testing.assert_close(
+        rw.head_torso_impact(t, threshold=50.0),
+        torch.tensor([0.0, 950.0**2, 50.0**2]),
+        rtol=1e-6,
+        atol=0,
+    )
+    # the terms read the body forces only: heights and velocities do not matter
     pos = s.body_pos_w.clone()
-    pos[:, 2, 2] = 0.02  # hand on the ground
-    torch.testing.assert_close(rw.undesired_contact(with_robot(s, body_pos_w=pos)),
-                               torch.ones(3))  # fmt: skip
-
-    pos = s.body_pos_w.clone()
-    pos[:, 1, 2] = 0.05  # torso near the ground, falling at 1 m/s
+    pos[:, :3, 2] = 0.02  # pelvis, torso, hand on the ground without any force
     v = s.body_lin_vel_w.clone()
     v[:, 1, 2] = -1.0
-    f = 15.0 * 1.0 / 0.02
-    torch.testing.assert_close(
-        rw.head_torso_impact(with_robot(s, body_pos_w=pos, body_lin_vel_w=v)),
-        torch.full((3,), f * f),
-    )
+    u = with_robot(s, body_pos_w=pos, body_lin_vel_w=v)
+    assert torch.equal(rw.undesired_contact(u), torch.zeros(3))
+    assert torch.equal(rw.head_torso_impact(u), torch.zeros(3))
+    with pytest.raises(ValueError, match="body_contact_force_w"):
+        rw.undesired_contact(with_robot(s, body_contact_force_w=None))
 
 
 def test_terrain_contact_terms_known_values():

@@ -244,7 +244,7 @@ def test_g1_layout_groups():
     undesired = {names[i] for i in lay.undesired_contact_bodies}
     assert "left_knee_link" in undesired and "torso_link" in undesired
     assert not any("ankle" in b or "wrist" in b for b in undesired)
-    assert [names[i] for i in lay.impact_bodies] == [robot.TORSO_BODY_NAME]
+    assert [names[i] for i in lay.impact_bodies] == ["pelvis", robot.TORSO_BODY_NAME]
     # soft limits: 90 % of each joint's range, centred
     import mujoco
 

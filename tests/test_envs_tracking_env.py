@@ -107,9 +107,38 @@ def test_kinematic_replay_is_near_perfect_and_never_terminates(motions):
         # the clip's finite-difference velocities vs the simulator's exact ones
         v = torch.stack([t[name] for t in values])
         assert float(v.mean()) > 0.95, (name, float(v.mean()))
+    # upright replay of walking/standing: only feet touch the ground
+    for name in ("undesired_contact", "head_torso_impact"):
+        assert float(torch.stack([t[name] for t in values]).abs().max()) == 0.0, name
     # perfect tracking: the observation's orientation part is the identity
     torch.testing.assert_close(td["obs", "proprio"][:, :6],
                                torch.tensor([[1.0, 0, 0, 0, 1, 0]]).expand(n, 6), atol=1e-4, rtol=0)  # fmt: skip
+
+
+def test_contact_terms_read_the_sims_body_forces(motions):
+    """A robot put on its back: the state carries the simulator's per-body ground forces and the
+    undesired-contact / head-torso terms count and square them (pelvis, torso carry load)."""
+    n = 2
+    env = make_env(motions, n=n)
+    env.reset()
+    qpos, qvel = env.sim.qpos.clone(), torch.zeros(n, 35)
+    qpos[:, :3] = torch.tensor([0.0, 0.0, 0.13])
+    qpos[:, 3:7] = torch.tensor([2**-0.5, 0.0, -(2**-0.5), 0.0])  # -90 deg about y: on its back
+    env.sim.reset(torch.arange(n), qpos, qvel)
+    for _ in range(50):
+        env.sim.step(qpos[:, 7:].contiguous())
+    state = env._read_state(action=torch.zeros(n, 29))
+    force = env.sim.body_contact_force_w
+    assert torch.equal(state.body_contact_force_w, force)
+    norm = force.norm(dim=-1)  # [N, B]
+    lay = env.layout
+    pelvis_torso = norm[:, lay.impact_bodies]
+    assert float(pelvis_torso.sum(-1).min()) > 50.0  # lying on pelvis/torso
+    _, terms = env.rewards.compute(state)
+    expected_count = (norm[:, lay.undesired_contact_bodies] > 1.0).sum(-1).float()
+    assert float(expected_count.min()) >= 2.0
+    torch.testing.assert_close(terms["undesired_contact"], expected_count)
+    torch.testing.assert_close(terms["head_torso_impact"], pelvis_torso.square().sum(-1))
 
 
 def test_partial_reset_touches_only_reset_worlds(motions):

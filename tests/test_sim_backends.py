@@ -223,6 +223,81 @@ def test_foot_forces_after_reset_match_contact_forces(sim, model):
         np.testing.assert_allclose(got, ref, atol=0.02 * np.abs(ref).max())
 
 
+def _body_force_reference(model: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+    """Net ground force on every `robot.BODY_NAMES` body from d.contact (mj_contactForce summed
+    per body), world frame, ``[B, 3]``."""
+    body_ids = [model.body(n).id for n in robot.BODY_NAMES]
+    out = np.zeros((len(body_ids), 3))
+    f6 = np.zeros(6)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        mujoco.mj_contactForce(model, d, i, f6)
+        f_on_geom2 = c.frame.reshape(3, 3).T @ f6[:3]
+        for k, b in enumerate(body_ids):
+            if model.geom_bodyid[c.geom2] == b:
+                out[k] += f_on_geom2
+            elif model.geom_bodyid[c.geom1] == b:
+                out[k] -= f_on_geom2
+    return out
+
+
+def _lying_states(model: mujoco.MjModel) -> tuple[torch.Tensor, torch.Tensor]:
+    """N states of the G1 lying on the floor (on its back, front and two sides), settled for 2 s
+    in C MuJoCo with the default gains holding the default pose: ``qpos [N, 36], qvel [N, 35]``."""
+    qpos, qvel = default_state(N, root_height=0.3)
+    for w, (axis, angle) in enumerate(((5, 0.5), (5, -0.5), (4, 0.5), (4, -0.5))):
+        qpos[w, 3] = float(np.cos(0.5 * np.pi * angle))  # +-90 deg about y (5) or x (4)
+        qpos[w, axis] = float(np.sin(0.5 * np.pi * angle))
+    targets = np.tile(np.array(robot.DEFAULT_JOINT_POS), (100, 1))
+    for w in range(N):
+        settled = _c_rollout(model, qpos[w].double(), qvel[w].double(), targets)[-1]
+        qpos[w] = torch.as_tensor(settled, dtype=torch.float32)
+    return qpos, torch.zeros_like(qvel)
+
+
+def test_body_contact_forces_lying_match_contact_forces(sim, model):
+    """Robot lying on the floor: per-body forces equal mj_contactForce summed per body in C MuJoCo
+    at the same state, mjwarp equals mujoco, and at rest their sum carries the robot's weight."""
+    _fresh(sim, gain=1.0)
+    qpos, qvel = _lying_states(model)
+    sim.reset(ALL, qpos, qvel)  # read-outs from mj_forward at exactly these states
+    got = sim.body_contact_force_w.double().numpy()
+    assert got.shape == (N, robot.NUM_BODIES, 3)
+    assert len(sim.contact_body_names) == 16 and "torso_link" in sim.contact_body_names
+    feet = [robot.BODY_NAMES.index(n) for n in robot.FEET_BODY_NAMES]
+    for w in range(N):
+        d = mujoco.MjData(model)
+        d.qpos[:], d.qvel[:] = qpos[w].double().numpy(), qvel[w].double().numpy()
+        d.ctrl[_act_ids(model)] = qpos[w, 7:].double().numpy()
+        mujoco.mj_forward(model, d)
+        ref = _body_force_reference(model, d)
+        touching = set(np.flatnonzero(np.linalg.norm(ref, axis=-1) > 5.0).tolist())
+        assert len(touching - set(feet)) >= 2, f"world {w}: only {touching} touch the floor"
+        np.testing.assert_allclose(got[w], ref, atol=0.02 * np.abs(ref).max(), err_msg=f"{w}")
+    if sim.backend == "mjwarp":
+        ref_sim = make_sim("mujoco", model, N, decimation=DECIMATION)
+        _fresh(ref_sim, gain=1.0)
+        ref_sim.reset(ALL, qpos, qvel)
+        c_force = ref_sim.body_contact_force_w
+        torch.testing.assert_close(
+            sim.body_contact_force_w, c_force, rtol=0, atol=0.02 * float(c_force.abs().max())
+        )
+    # on its back or front (worlds 0, 1) the robot stays at rest holding the pose it settled in,
+    # so the ground carries its weight (a check independent of MuJoCo's sign conventions); on its
+    # side (worlds 2, 3) it rocks
+    for _ in range(10):
+        sim.step(_default_targets())
+    force = sim.body_contact_force_w
+    assert sim.qvel[:2].abs().max() < 0.05
+    weight = float(model.body_subtreemass[model.body("pelvis").id]) * 9.81
+    torch.testing.assert_close(
+        force[:2].sum(1), torch.tensor([0.0, 0.0, weight]).expand(2, 3), rtol=0, atol=0.01 * weight
+    )
+    no_geoms = [k for k, n in enumerate(robot.BODY_NAMES) if n not in sim.contact_body_names]
+    assert torch.all(force[:, no_geoms] == 0.0)
+    torch.testing.assert_close(force[:, feet], sim.foot_contact_force_w, rtol=0, atol=0)
+
+
 def test_unknown_sensor_lists_names(sim):
     with pytest.raises(ValueError, match="imu_pelvis_gyro"):
         sim.sensor("no_such_sensor")

@@ -15,7 +15,12 @@ from pgmt.sim import (
     make_sim,
     make_sim_from_config,
 )
-from pgmt.sim.scene import FLOOR_GEOM_NAME
+from pgmt.sim.scene import (
+    BODY_FORCE_SENSOR_PREFIX,
+    FLOOR_GEOM_NAME,
+    add_floor,
+    add_foot_force_sensors,
+)
 
 
 class BoxTerrain:
@@ -42,6 +47,12 @@ def test_flat_scene_has_floor_and_foot_sensors():
         assert model.sensor(name).dim[0] == 3
     assert model.opt.timestep == pytest.approx(0.005)
     assert (model.nq, model.nv, model.nu) == (36, 35, 29)
+    # one body force sensor per non-foot robot body with a collision geom, none on the others
+    collides = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+    for name in robot.BODY_NAMES:
+        has_geom = bool(collides[model.geom_bodyid == model.body(name).id].any())
+        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, BODY_FORCE_SENSOR_PREFIX + name)
+        assert (sid >= 0) == (has_geom and name not in robot.FEET_BODY_NAMES), name
 
 
 def test_terrain_seam_replaces_floor():
@@ -77,6 +88,11 @@ def test_make_sim_errors():
         make_sim("mujoco", model, 0)
     with pytest.raises(ValueError, match="build_scene"):
         make_sim("mujoco", robot.load_g1_model(), 2)  # no foot force sensors
+    spec = robot.load_g1_spec()
+    add_floor(spec)
+    add_foot_force_sensors(spec)
+    with pytest.raises(ValueError, match="pgmt_contact_pelvis"):
+        make_sim("mujoco", spec.compile(), 2)  # no body force sensors
 
 
 def test_config_builds_sim():

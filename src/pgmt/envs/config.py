@@ -57,8 +57,8 @@ def default_reward_terms() -> dict[str, RewardTermConfig]:
         "ee_acc_mismatch": _t(-1e-3, "aux"),
         "action_rate": _t(-0.05, "aux"),
         "joint_limit": _t(-15.0, "aux"),
-        "undesired_contact": _t(-0.1, "aux", clearance=0.05),
-        "head_torso_impact": _t(-1e-5, "aux", clearance=0.15, mass=15.0),
+        "undesired_contact": _t(-0.1, "aux", threshold=1.0),
+        "head_torso_impact": _t(-1e-5, "aux", threshold=0.0),
         # terrain contact (stage 2 only)
         "touchdown_quality": _t(10.0, "terrain", std=0.05),
         "ref_contact_match": _t(1.5, "terrain"),

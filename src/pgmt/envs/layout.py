@@ -21,9 +21,9 @@ def g1_layout(model: mujoco.MjModel, device: torch.device | str) -> BodyLayout:
     """Index groups of ``robot.BODY_NAMES``/``JOINT_NAMES`` and soft joint limits of ``model``.
 
     Undesired-contact bodies: every link but the ankle and wrist links (feet and hands may
-    touch the ground) — the BeyondMimic choice, widened to the ankle-pitch and wrist roll/pitch
-    links whose origins sit within a few cm of the foot/hand. Impact bodies: the torso link
-    (the G1's head is part of it).
+    touch the ground) — the BeyondMimic choice (of those links only the ankle-roll and
+    wrist-yaw ones, i.e. feet and hands, have collision geoms). Impact bodies: the pelvis and
+    the torso link (the G1's head is part of it).
     """
     bodies, joints = list(robot.BODY_NAMES), list(robot.JOINT_NAMES)
     rng = []
@@ -45,7 +45,7 @@ def g1_layout(model: mujoco.MjModel, device: torch.device | str) -> BodyLayout:
         feet=L(_ids(robot.FEET_BODY_NAMES, bodies)),
         end_effectors=L(_ids(robot.END_EFFECTOR_BODY_NAMES, bodies)),
         undesired_contact_bodies=L(_ids(undesired, bodies)),
-        impact_bodies=L(_ids((robot.TORSO_BODY_NAME,), bodies)),
+        impact_bodies=L(_ids((robot.ANCHOR_BODY_NAME, robot.TORSO_BODY_NAME), bodies)),
         joint_limits=torch.stack((mid - half, mid + half), -1).to(device),
         default_joint_pos=torch.tensor(robot.DEFAULT_JOINT_POS, dtype=torch.float32, device=device),
     )

@@ -189,29 +189,38 @@ def joint_limit(state: TrackingState) -> Tensor:
     return ((q - lim[:, 1]).clamp_min(0.0) + (lim[:, 0] - q).clamp_min(0.0)).sum(-1)
 
 
-def undesired_contact(state: TrackingState, clearance: float = 0.05) -> Tensor:
-    """Number of undesired-contact bodies whose origin is within ``clearance`` m of the ground.
+def _body_forces(state: TrackingState, ids: Tensor) -> Tensor:
+    f = state.body_contact_force_w
+    if f is None:
+        raise ValueError(
+            "this reward term needs state.body_contact_force_w [N, B, 3] "
+            "(the simulator's body_contact_force_w)"
+        )
+    return f[:, ids]
 
-    A geometric proxy for ground contact (the simulator interface reports foot forces only):
-    the body origin's height above the terrain under it is below ``clearance`` (our choice
-    0.05 m ≈ the G1 link capsule radii).
+
+def undesired_contact(state: TrackingState, threshold: float = 1.0) -> Tensor:
+    """Σ_b 1[‖F_b‖ > threshold] over the undesired-contact bodies: how many touch the ground.
+
+    F_b is the net ground contact force on body b (N, world frame; the simulator's
+    ``body_contact_force_w`` of the last physics substep). The BeyondMimic/mjlab
+    "undesired contacts" term: every body but the feet and hands (``layout``) counts once when
+    its force norm exceeds ``threshold`` (1 N, their value).
     """
-    h = state.body_height_rel[:, state.layout.undesired_contact_bodies]
-    return (h < clearance).sum(-1).to(h.dtype)
+    f = _body_forces(state, state.layout.undesired_contact_bodies)
+    return (f.norm(dim=-1) > threshold).sum(-1).to(f.dtype)
 
 
-def head_torso_impact(state: TrackingState, clearance: float = 0.15, mass: float = 15.0) -> Tensor:
-    """Σ_i F_i² (N²), F_i = mass · max(0, −v_z,i) / dt for head/torso bodies near the ground.
+def head_torso_impact(state: TrackingState, threshold: float = 0.0) -> Tensor:
+    """Σ_i max(0, ‖F_i‖ − threshold)² (N²) over the head/torso bodies (pelvis and torso link).
 
-    An impulse estimate: the momentum of the body's downward velocity (m/s) stopped within one
-    control step, while its origin is within ``clearance`` m of the terrain. ``mass`` (kg) is
-    the upper-body mass the impact stops (our choice, ≈ G1 torso + arms + head).
+    F_i is the net ground contact force on body i (N, world frame, last physics substep), so a
+    hard landing on the torso (kN) costs far more than resting on it (≈ 100–200 N). ``threshold``
+    (N) leaves forces below it free: 0 (our choice) penalises every contact of these bodies;
+    with the table's weight −1e-5 (times ``dt``), a 1 kN contact costs 10 per second.
     """
-    ids = state.layout.impact_bodies
-    near = state.body_height_rel[:, ids] < clearance
-    down = (-state.body_lin_vel_w[:, ids, 2]).clamp_min(0.0)
-    force = mass * down / state.dt
-    return (force.square() * near.to(force.dtype)).sum(-1)
+    f = _body_forces(state, state.layout.impact_bodies)
+    return (f.norm(dim=-1) - threshold).clamp_min(0.0).square().sum(-1)
 
 
 # ---- terrain contact (stage 2) ----------------------------------------------------------------

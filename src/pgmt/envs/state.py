@@ -49,7 +49,7 @@ class BodyLayout:
     undesired_contact_bodies: Tensor
     """[U] long: bodies that should not touch the ground."""
     impact_bodies: Tensor
-    """[I] long: head/torso bodies whose ground impacts are penalised."""
+    """[I] long: head/torso bodies whose ground contact forces are penalised."""
     joint_limits: Tensor
     """[J, 2] soft joint position limits (rad): lower, upper."""
     default_joint_pos: Tensor
@@ -86,6 +86,7 @@ class TrackingState:
     # optional pieces (defaults: flat ground, no contacts data, not recovering)
     ground_height: Tensor | None = None  # [N, B] terrain height under each body origin (m)
     foot_force_w: Tensor | None = None  # [N, F, 3] contact force on each foot (N)
+    body_contact_force_w: Tensor | None = None  # [N, B, 3] ground contact force per body (N)
     foot_contact: Tensor | None = None  # [N, F] bool, this step
     prev_foot_contact: Tensor | None = None  # [N, F] bool, previous step
     prev_phase_time: Tensor | None = None  # [N, F] duration (s) of each foot's phase before now

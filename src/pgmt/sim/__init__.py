@@ -11,11 +11,12 @@ import torch
 
 from pgmt.sim.base import BatchedSim
 from pgmt.sim.config import BACKENDS, SimConfig
-from pgmt.sim.scene import FOOT_FORCE_SENSOR_NAMES, build_scene
+from pgmt.sim.scene import BODY_FORCE_SENSOR_PREFIX, FOOT_FORCE_SENSOR_NAMES, build_scene
 from pgmt.sim.states import default_state
 
 __all__ = [
     "BACKENDS",
+    "BODY_FORCE_SENSOR_PREFIX",
     "FOOT_FORCE_SENSOR_NAMES",
     "BatchedSim",
     "SimConfig",

@@ -6,8 +6,8 @@ read-outs (`robot.BODY_NAMES` order, world body excluded) from those raw fields,
 give read-outs of the same meaning.
 
 State after `step` / `reset`: ``qpos``/``qvel`` are the current state; body poses and velocities
-and position/velocity sensors are recomputed at that state; acceleration-stage sensors (foot
-contact forces, accelerometers) are those of the last physics substep.
+and position/velocity sensors are recomputed at that state; acceleration-stage sensors (foot and
+body contact forces, accelerometers) are those of the last physics substep.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import torch
 from torch import Tensor
 
 from pgmt import robot
-from pgmt.sim.scene import FOOT_FORCE_SENSOR_NAMES
+from pgmt.sim.scene import BODY_FORCE_SENSOR_PREFIX, FOOT_FORCE_SENSOR_NAMES
 
 FREE_QPOS = 7  # root position (3) + root quaternion wxyz (4)
 FREE_QVEL = 6  # root linear velocity world (3) + root angular velocity local (3)
@@ -39,6 +39,10 @@ class RobotLayout:
     """Actuator id driving each `robot.JOINT_NAMES` joint, ``[J]``."""
     foot_sensor_adr: np.ndarray
     """``sensor_adr`` of the (left, right) foot force sensors, ``[2]``."""
+    contact_body_idx: np.ndarray
+    """Index into `robot.BODY_NAMES` of each body with collision geoms, ``[K]`` (ascending)."""
+    contact_sensor_adr: np.ndarray
+    """``sensor_adr`` of the net contact force sensor of each of those bodies, ``[K]``."""
     subtree: np.ndarray
     """``subtree[i, j] = 1`` if body j is body i or one of its descendants, ``[nbody, nbody]``."""
 
@@ -103,6 +107,26 @@ def resolve_layout(model: mujoco.MjModel) -> RobotLayout:
             raise ValueError(f"sensor {name!r} missing: build the model with pgmt.sim.build_scene")
         foot_adr.append(int(model.sensor_adr[sid]))
 
+    collides = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+    contact_idx, contact_adr = [], []
+    for k, (name, bid) in enumerate(zip(robot.BODY_NAMES, body_ids, strict=True)):
+        if name in robot.FEET_BODY_NAMES:
+            adr = foot_adr[robot.FEET_BODY_NAMES.index(name)]
+        else:
+            sid = mujoco.mj_name2id(
+                model, mujoco.mjtObj.mjOBJ_SENSOR, BODY_FORCE_SENSOR_PREFIX + name
+            )
+            if sid < 0:
+                if collides[model.geom_bodyid == bid].any():
+                    raise ValueError(
+                        f"sensor {BODY_FORCE_SENSOR_PREFIX + name!r} missing for body {name!r} "
+                        "(it has collision geoms): build the model with pgmt.sim.build_scene"
+                    )
+                continue  # no collision geom: this body never carries a contact force
+            adr = int(model.sensor_adr[sid])
+        contact_idx.append(k)
+        contact_adr.append(adr)
+
     subtree = np.zeros((model.nbody, model.nbody))
     for j in range(model.nbody):
         i = j
@@ -116,6 +140,8 @@ def resolve_layout(model: mujoco.MjModel) -> RobotLayout:
         root_ids=model.body_rootid[body_ids_np].astype(np.int64),
         actuator_of_joint=actuator_of_joint,
         foot_sensor_adr=np.asarray(foot_adr, dtype=np.int64),
+        contact_body_idx=np.asarray(contact_idx, dtype=np.int64),
+        contact_sensor_adr=np.asarray(contact_adr, dtype=np.int64),
         subtree=subtree,
     )
 
@@ -162,6 +188,12 @@ class BatchedSim(ABC):
         self._act_ids = torch.as_tensor(lay.actuator_of_joint, device=dev)
         self._act_sel = _as_slice(lay.actuator_of_joint) or self._act_ids
         self._subtree_t = torch.as_tensor(lay.subtree, dtype=torch.float32, device=dev)
+        self.contact_body_names: tuple[str, ...] = tuple(
+            robot.BODY_NAMES[k] for k in lay.contact_body_idx
+        )
+        self._contact_body_idx = torch.as_tensor(lay.contact_body_idx, device=dev)
+        cols = lay.contact_sensor_adr[:, None] + np.arange(3)  # [K, 3] sensordata columns
+        self._contact_cols = torch.as_tensor(cols.reshape(-1), device=dev)
         f32 = torch.float32
         self.default_body_mass = torch.as_tensor(
             model.body_mass[lay.body_ids], dtype=f32, device=dev
@@ -409,6 +441,24 @@ class BatchedSim(ABC):
             return -torch.stack([data[:, a : a + 3] for a in adr], dim=1).to(torch.float32)
 
         return self._cached("foot_contact_force_w", fn)
+
+    @property
+    def body_contact_force_w(self) -> Tensor:
+        """``[N, B, 3]`` net contact force on each body from the ground (N, world frame).
+
+        B = `robot.BODY_NAMES` order. Bodies without collision geoms (not in
+        ``contact_body_names``) read exactly zero; the feet equal `foot_contact_force_w`.
+        """
+
+        def fn() -> Tensor:
+            data = self._raw("sensordata")
+            n, k = data.shape[0], len(self.contact_body_names)
+            force = data[:, self._contact_cols].reshape(n, k, 3).to(torch.float32)
+            out = torch.zeros(n, self.num_bodies, 3, dtype=torch.float32, device=self.device)
+            out[:, self._contact_body_idx] = -force  # sensors report the body's force on the ground
+            return out
+
+        return self._cached("body_contact_force_w", fn)
 
     def sensor(self, name: str) -> Tensor:
         """``[N, dim]`` values of the MuJoCo sensor ``name`` (see `robot.SENSOR_NAMES`)."""

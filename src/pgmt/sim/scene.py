@@ -1,7 +1,8 @@
 """Scene composition: the G1 spec plus ground (a floor plane or a terrain), compiled.
 
-The scene also adds one contact sensor per foot (net contact force on the foot body, world
-frame) so that both backends compute foot forces the same way, inside the physics step.
+The scene also adds one contact sensor per foot and one per other robot body that has collision
+geoms (net contact force on that body, world frame), so that both backends compute contact
+forces the same way, inside the physics step.
 """
 
 from __future__ import annotations
@@ -17,6 +18,10 @@ FLOOR_GEOM_NAME = "pgmt_floor"
 
 FOOT_FORCE_SENSOR_NAMES: tuple[str, str] = ("pgmt_left_foot_force", "pgmt_right_foot_force")
 """Contact sensors (left, right) `build_scene` adds: net force on the foot body, world frame."""
+
+BODY_FORCE_SENSOR_PREFIX = "pgmt_contact_"
+"""Contact sensors `build_scene` adds on every non-foot robot body with collision geoms are named
+this prefix plus the body name (net force on that body, world frame)."""
 
 GROUND_CONTYPE = 1
 GROUND_CONAFFINITY = 2
@@ -66,6 +71,39 @@ def add_foot_force_sensors(spec: mujoco.MjSpec) -> None:
         )
 
 
+def collision_body_names(spec: mujoco.MjSpec) -> tuple[str, ...]:
+    """Robot bodies (`robot.BODY_NAMES` order) with at least one geom that can collide
+    (``contype`` or ``conaffinity`` non-zero); every other body never carries a contact force."""
+    out = []
+    for name in robot.BODY_NAMES:
+        body = spec.body(name)
+        if body is None:
+            raise ValueError(f"body {name!r} of robot.BODY_NAMES is not in the spec")
+        if any(g.contype or g.conaffinity for g in body.geoms):
+            out.append(name)
+    return tuple(out)
+
+
+def add_body_force_sensors(spec: mujoco.MjSpec) -> tuple[str, ...]:
+    """Add a net-force contact sensor (``BODY_FORCE_SENSOR_PREFIX + body``) on every robot body
+    with collision geoms except the feet (those have `FOOT_FORCE_SENSOR_NAMES`).
+
+    Same sensor as the foot ones (``reduce="netforce"``, force the body exerts on what it
+    touches, world frame). The robot's geoms do not collide with each other (``contype=2
+    conaffinity=1``), so every contact is with the ground. Returns the bodies given a sensor.
+    """
+    names = tuple(n for n in collision_body_names(spec) if n not in robot.FEET_BODY_NAMES)
+    for body_name in names:
+        spec.add_sensor(
+            name=BODY_FORCE_SENSOR_PREFIX + body_name,
+            type=mujoco.mjtSensor.mjSENS_CONTACT,
+            objtype=mujoco.mjtObj.mjOBJ_BODY,
+            objname=body_name,
+            intprm=[_CONTACT_DATA_FORCE, _CONTACT_REDUCE_NETFORCE, 1],
+        )
+    return names
+
+
 def build_scene(terrain: SpecTerrain | None = None) -> mujoco.MjModel:
     """Compile the G1 plus ground into one `MjModel`.
 
@@ -86,4 +124,5 @@ def build_scene(terrain: SpecTerrain | None = None) -> mujoco.MjModel:
             f"terrain must be None or have an add_to_spec(spec) method, got {type(terrain).__name__}"
         )
     add_foot_force_sensors(spec)
+    add_body_force_sensors(spec)
     return spec.compile()
