@@ -242,7 +242,7 @@ def pretrain_checkpoint(cfg: RunConfig, motions) -> Path:
     return train_stage(cfg, "pretrain", cache, motions)
 
 
-def load_eval_policy(state: dict[str, Any], env, cfg: RunConfig):
+def load_eval_policy(state: dict[str, Any], env):
     """The deterministic, normalised actor of a training checkpoint, sized from the checkpoint."""
     from pgmt.models import build_policy
     from pgmt.models.config import STAGE1_GROUPS, STAGE2_GROUPS
@@ -299,7 +299,7 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
     )
     eval_cfg = with_num_envs(dataclasses.replace(cfg, env=env_cfg), ev.batch_size)
     env = build_env(eval_cfg, "inject", motions, seed=ev.protocol_seed)
-    policy = load_eval_policy(state, env, cfg)
+    policy = load_eval_policy(state, env)
     horizon_steps = round(ev.horizon_s / env.dt)
     tags = [motions.tag_names[int(t)] for t in motions.tag_ids.tolist()]
     allowed = None
