@@ -166,6 +166,16 @@ def test_recovery_upward_velocity():
     torch.testing.assert_close(rw.recovery_upward_vel(t), torch.tensor([0.4, 1.0, 0.0]))
     off = with_robot(t, recovering=torch.tensor([False, True, False]))
     torch.testing.assert_close(rw.recovery_upward_vel(off), torch.tensor([0.0, 1.0, 0.0]))
+    # rising while recovering but not below the reference by more than the 0.1 m margin: nothing
+    near = pos.clone()
+    near[:, 0, 2] = s.ref_anchor_pos_w[:, 2] - torch.tensor([0.0, 0.05, 0.2])
+    up = with_robot(t, body_pos_w=near)
+    torch.testing.assert_close(rw.recovery_upward_vel(up), torch.tensor([0.0, 0.0, 0.0]))
+    v2 = v.clone()
+    v2[:, 0, 2] = 0.4
+    torch.testing.assert_close(
+        rw.recovery_upward_vel(with_robot(up, body_lin_vel_w=v2)), torch.tensor([0.0, 0.0, 0.4])
+    )
 
 
 def test_penalty_terms_known_values():
@@ -231,11 +241,27 @@ def test_terrain_contact_terms_known_values():
     )
     torch.testing.assert_close(rw.touchdown_quality(t), torch.full((3,), math.exp(-1.0)))
     torch.testing.assert_close(rw.contact_switching(t), torch.ones(3))  # after only 40 ms
+    # a switch after a normal 0.3 s phase costs nothing; both feet chattering count twice
+    long_phase = with_robot(t, prev_phase_time=torch.tensor([[0.3, 0.5]] * 3))
+    torch.testing.assert_close(rw.contact_switching(long_phase), torch.zeros(3))
+    both = with_robot(
+        s,
+        foot_contact=torch.tensor([[True, False]] * 3),
+        prev_foot_contact=torch.tensor([[False, True]] * 3),
+        prev_phase_time=torch.tensor([[0.04, 0.09]] * 3),
+    )
+    torch.testing.assert_close(rw.contact_switching(both), torch.full((3,), 2.0))
     t = with_robot(s, ref_contacts=torch.tensor([[True, False]] * 3))
     torch.testing.assert_close(rw.ref_contact_match(t), torch.full((3,), 0.5))
     v = s.body_lin_vel_w.clone()
     v[:, 3, :2] = torch.tensor([0.3, 0.4])
     torch.testing.assert_close(rw.slip(with_robot(s, body_lin_vel_w=v)), torch.full((3,), 0.25))
+    # a foot in the air may move: only the contact foot's planar speed counts
+    v[:, 4, :2] = torch.tensor([1.0, 0.0])
+    air = with_robot(s, body_lin_vel_w=v, foot_contact=torch.tensor([[True, False]] * 3))
+    torch.testing.assert_close(rw.slip(air), torch.full((3,), 0.25))
+    both_down = with_robot(air, foot_contact=torch.ones(3, 2, dtype=torch.bool))
+    torch.testing.assert_close(rw.slip(both_down), torch.full((3,), 1.25))
     f = s.foot_force_w.clone()
     f[:, 0] = torch.tensor([300.0, 400.0, 100.0])  # 500 N horizontal vs 100 N vertical
     t = with_robot(s, foot_force_w=f)
@@ -265,5 +291,24 @@ def test_manager_groups_weights_and_skipping():
     m4 = rw.RewardManager(RewardConfig(), ("upper", "lower", "terrain", "aux"), dt=0.02)
     r4, _ = m4.compute(s)
     torch.testing.assert_close(r4[:, 2], torch.full((3,), 1.5 * 0.02))  # contact match only
+    # a penalty enters with its (negative) weight times dt: action_rate 0.25 at weight -0.05
+    a = torch.zeros(3, 4)
+    a[:, 1] = 0.5
+    r5, terms5 = m1.compute(with_robot(s, action=a))
+    torch.testing.assert_close(terms5["action_rate"], torch.full((3,), 0.25))
+    torch.testing.assert_close(r5[:, 2], torch.full((3,), (3.5 - 0.05 * 0.25) * 0.02))
+    torch.testing.assert_close(r5[:, :2], r[:, :2])
+    # a term's params reach its function: upper_link_pos with std 0.1 on a 10 cm hand error
+    pos = s.body_pos_w.clone()
+    pos[:, 2, 0] += 0.1
+    cfg6 = RewardConfig()
+    cfg6.terms["upper_link_pos"] = RewardTermConfig(1.0, "upper", {"std": 0.1})
+    _, terms6 = rw.RewardManager(cfg6, ("upper",), dt=0.02).compute(with_robot(s, body_pos_w=pos))
+    torch.testing.assert_close(terms6["upper_link_pos"], torch.full((3,), math.exp(-0.005 / 0.01)))
+    # skip: a named term is never computed even with a non-zero weight
+    m7 = rw.RewardManager(RewardConfig(), ("aux",), dt=0.02, skip=("corrected_root_vel",))
+    assert "corrected_root_vel" not in m7.active_terms and "root_ori" in m7.active_terms
+    r7, _ = m7.compute(s2)
+    torch.testing.assert_close(r7[:, 0], torch.full((3,), 1.5 * 0.02))
     with pytest.raises(ValueError, match="unknown reward term"):
         rw.RewardManager(RewardConfig(terms={"nope": RewardTermConfig(1.0, "aux")}), ("aux",), 0.02)

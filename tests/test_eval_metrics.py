@@ -140,6 +140,27 @@ def test_body_errors_known_offsets():
     assert body_ori_error_rad(quat, quat2).item() == pytest.approx(0.2, abs=1e-7)
 
 
+def test_body_errors_count_the_anchor_tilt():
+    # root-centric = the anchor's heading (yaw-only) frame: tilting the whole robot by 0.3 rad of
+    # roll about the anchor is an error of every body (a full anchor frame would hide it)
+    pos, quat = _pose()
+    heading = rot.quat_from_yaw(torch.tensor([0.7], dtype=torch.float64))
+    quat[:, 0] = heading
+    f64 = dict(dtype=torch.float64)
+    roll_h = rot.quat_from_axis_angle(torch.tensor([1.0, 0, 0], **f64), torch.tensor(0.3, **f64))
+    # 0.3 rad about the anchor's heading x axis, expressed in world
+    roll_w = rot.quat_mul(rot.quat_mul(heading, roll_h[None]), rot.quat_conj(heading))
+    roll_w = roll_w[:, None].expand_as(quat)
+    pos2 = pos[:, :1] + rot.quat_apply(roll_w, pos - pos[:, :1])
+    quat2 = rot.quat_mul(roll_w, quat)
+    assert body_ori_error_rad(quat2, quat).item() == pytest.approx(0.3, abs=1e-7)
+    # by hand: a body at r (heading frame) moves by 2 sin(0.15) * (its distance from the x axis)
+    r = rot.quat_apply_inverse(heading[:, None].expand_as(quat), pos - pos[:, :1])[0]
+    want = (2 * math.sin(0.15) * torch.linalg.vector_norm(r[:, 1:], dim=-1)).mean().item()
+    assert want > 0.05
+    assert body_pos_error_m(pos2, quat2, pos, quat).item() == pytest.approx(want, abs=1e-9)
+
+
 def test_joint_and_contact_helpers():
     q = torch.tensor([[0.0, 0.0, 0.0, 0.0]])
     r = torch.tensor([[0.1, -0.2, 0.0, 0.4]])

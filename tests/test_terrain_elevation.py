@@ -131,6 +131,8 @@ def test_offset_only_is_constant_per_episode():
     per_env = d1[:, 0, 0]
     torch.testing.assert_close(d1, per_env[:, None, None].expand_as(d1), atol=1e-6, rtol=0)
     assert per_env.abs().max() <= 0.05 and per_env.std() > 0.01
+    # uniform on [-offset_max_m, +offset_max_m]: both signs, spread over the range, mean near 0
+    assert per_env.min() < -0.03 and per_env.max() > 0.03 and per_env.mean().abs() < 0.015
     emap.reset(torch.arange(32))
     d3 = emap.sample(a, y) - emap.sample_clean(a, y)
     assert float((d3[:, 0, 0] - per_env).abs().mean()) > 0.005  # redrawn for the new episodes
