@@ -185,7 +185,7 @@ def test_penalty_terms_known_values():
     v[:, 2] += torch.tensor([0.02, 0.0, 0.0])  # hand acceleration 1 m/s^2 vs reference
     t = with_robot(s, body_lin_vel_w=v)
     torch.testing.assert_close(rw.pelvis_vertical_acc(t), torch.full((3,), 25.0), rtol=1e-4, atol=0)
-    torch.testing.assert_close(rw.ee_acc_mismatch(t), torch.full((3,), 1.0), rtol=1e-3, atol=1e-3)
+    torch.testing.assert_close(rw.ee_acc_mismatch(t), torch.full((3,), 1.0), rtol=2e-5, atol=0.0)
 
     a = torch.zeros(3, 4)
     a[:, 1] = 0.5

@@ -195,7 +195,12 @@ def test_summarize_pooled_over_steps():
     assert s["body_ori_err_deg"] == pytest.approx((100 + 200 + 200 + 300) / 35)
     assert s["joint_rmse_rad"] == pytest.approx(math.sqrt((0.1 + 0.2 + 0.9 + 1.6) / 35))
     assert s["contact_f1"] == pytest.approx(2 * 8 / (2 * 8 + 2 + 3))
-    assert s["completion_ci95"][0] < 0.75 < s["completion_ci95"][1]
+    # Wilson 95% for 3 of 4 by hand: (p + z²/2n ± z·sqrt(p(1-p)/n + z²/4n²)) / (1 + z²/n)
+    z, n, p = 1.959963984540054, 4, 0.75
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    assert s["completion_ci95"] == pytest.approx([centre - half, centre + half], abs=1e-9)
+    assert s["completion_ci95"] == pytest.approx([0.3006, 0.9544], abs=1e-4)
     empty = summarize(_columns(), np.zeros(4, bool))
     assert (
         empty["episodes"] == 0 and empty["completion"] is None and empty["body_pos_err_m"] is None

@@ -114,7 +114,7 @@ def test_noise_only():
     a, y = _poses(t, 64, 0)
     d1 = emap.sample(a, y) - emap.sample_clean(a, y)
     d2 = emap.sample(a, y) - emap.sample_clean(a, y)
-    assert abs(float(d1.mean())) < 1e-3 and float(d1.std()) == pytest.approx(0.02, rel=0.05)
+    assert abs(float(d1.mean())) < 1e-3 and float(d1.std()) == pytest.approx(0.02, rel=0.02)
     assert float((d1 - d2).abs().mean()) > 0.01  # fresh noise every frame
     assert emap.valid.all()
 
