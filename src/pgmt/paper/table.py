@@ -166,14 +166,7 @@ def render_markdown(manifest: Manifest, rows: list[TableRow]) -> str:
                 name += f" {md_escape(r.mark or '')} (quoted)".replace("  ", " ")
             elif r.status == "missing":
                 name += " (missing)"
-            cells = []
-            for c in COLUMNS:
-                text = _fmt(r.values[c.key], c, False)
-                if text is None:
-                    text = MISSING_MD
-                elif (r.name, c.key) in bold:
-                    text = f"**{text}**"
-                cells.append(text)
+            cells = _cells(r, bold, latex=False)
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
     notes = ["", *_protocol_note(rows)]
     notes.append(
@@ -250,14 +243,7 @@ def render_latex(manifest: Manifest, rows: list[TableRow]) -> str:
                 name += f"~\\cite{{{r.cite}}}"
             if r.status == "missing":
                 name += r" \textit{(missing)}"
-            cells = []
-            for c in COLUMNS:
-                text = _fmt(r.values[c.key], c, True)
-                if text is None:
-                    text = MISSING_TEX
-                elif (r.name, c.key) in bold:
-                    text = f"\\textbf{{{text}}}"
-                cells.append(text)
+            cells = _cells(r, bold, latex=True)
             out.append(f"{name} & " + " & ".join(cells) + r" \\")
     out += [r"\bottomrule", r"\end{tabular}"]
     return "\n".join(out) + "\n"
@@ -331,3 +317,16 @@ def render_breakdowns_markdown(manifest: Manifest, results: Mapping[str, dict]) 
             out.append(f"| {md_escape(row.display)} | " + " | ".join(cells) + " |")
         out.append("")
     return "\n".join(out)
+
+
+def _cells(r, bold: set, latex: bool) -> list[str]:
+    """One row's value cells: formatted, missing marked, the column's best in bold."""
+    cells = []
+    for c in COLUMNS:
+        text = _fmt(r.values[c.key], c, latex)
+        if text is None:
+            text = MISSING_TEX if latex else MISSING_MD
+        elif (r.name, c.key) in bold:
+            text = f"\\textbf{{{text}}}" if latex else f"**{text}**"
+        cells.append(text)
+    return cells
