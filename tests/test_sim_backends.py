@@ -204,19 +204,33 @@ def test_readouts_match_c_mujoco_after_step(sim, model):
             )
 
 
-def test_foot_forces_after_reset_match_contact_forces(sim, model):
-    """After a reset, foot forces equal the sum of mj_contactForce over each foot's contacts."""
+def _c_after_step(m: mujoco.MjModel, qpos, qvel, targets) -> mujoco.MjData:
+    """C MuJoCo after one control step from (qpos, qvel): its contacts and constraint forces are
+    those of the last substep, as the sim's acceleration-stage read-outs."""
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = qpos, qvel
+    d.ctrl[_act_ids(m)] = targets
+    for _ in range(DECIMATION):
+        mujoco.mj_step(m, d)
+    return d
+
+
+def test_foot_forces_match_contact_forces(sim, model):
+    """Acceleration-stage read-outs are zero in reset worlds; after a step, foot forces equal the
+    sum of mj_contactForce over each foot's contacts of C MuJoCo's last substep."""
     _fresh(sim)
     for _ in range(25):
         sim.step(_default_targets())
     qpos, qvel = sim.qpos.clone(), sim.qvel.clone()
-    sim.reset(ALL, qpos, qvel)  # read-outs now from mj_forward at exactly this state
+    sim.reset(_ids(0, 1, 2), qpos[:3], qvel[:3])
+    assert torch.all(sim.foot_contact_force_w[:3] == 0.0)
+    assert torch.all(sim.sensor("imu_pelvis_acc")[:3] == 0.0)
+    assert sim.foot_contact_force_w[3, :, 2].min() > 50.0  # not reset: still loaded
+    sim.step(_default_targets())
     ref_model = _c_model(model)
+    targets = np.array(robot.DEFAULT_JOINT_POS)
     for w in range(N):
-        d = mujoco.MjData(ref_model)
-        d.qpos[:], d.qvel[:] = qpos[w].double().numpy(), qvel[w].double().numpy()
-        d.ctrl[_act_ids(model)] = qpos[w, 7:].double().numpy()
-        mujoco.mj_forward(ref_model, d)
+        d = _c_after_step(ref_model, qpos[w].double().numpy(), qvel[w].double().numpy(), targets)
         ref = _foot_force_reference(ref_model, d)
         assert ref[:, 2].min() > 50.0  # both feet loaded: a meaningful comparison
         got = sim.foot_contact_force_w[w].double().numpy()
@@ -260,16 +274,15 @@ def test_body_contact_forces_lying_match_contact_forces(sim, model):
     at the same state, mjwarp equals mujoco, and at rest their sum carries the robot's weight."""
     _fresh(sim, gain=1.0)
     qpos, qvel = _lying_states(model)
-    sim.reset(ALL, qpos, qvel)  # read-outs from mj_forward at exactly these states
+    sim.reset(ALL, qpos, qvel)
+    sim.step(_default_targets())  # contact forces of the step's last substep
     got = sim.body_contact_force_w.double().numpy()
     assert got.shape == (N, robot.NUM_BODIES, 3)
     assert len(sim.contact_body_names) == 16 and "torso_link" in sim.contact_body_names
     feet = [robot.BODY_NAMES.index(n) for n in robot.FEET_BODY_NAMES]
+    targets = np.array(robot.DEFAULT_JOINT_POS)
     for w in range(N):
-        d = mujoco.MjData(model)
-        d.qpos[:], d.qvel[:] = qpos[w].double().numpy(), qvel[w].double().numpy()
-        d.ctrl[_act_ids(model)] = qpos[w, 7:].double().numpy()
-        mujoco.mj_forward(model, d)
+        d = _c_after_step(model, qpos[w].double().numpy(), qvel[w].double().numpy(), targets)
         ref = _body_force_reference(model, d)
         touching = set(np.flatnonzero(np.linalg.norm(ref, axis=-1) > 5.0).tolist())
         assert len(touching - set(feet)) >= 2, f"world {w}: only {touching} touch the floor"
@@ -278,6 +291,7 @@ def test_body_contact_forces_lying_match_contact_forces(sim, model):
         ref_sim = make_sim("mujoco", model, N, decimation=DECIMATION)
         _fresh(ref_sim, gain=1.0)
         ref_sim.reset(ALL, qpos, qvel)
+        ref_sim.step(_default_targets())
         c_force = ref_sim.body_contact_force_w
         torch.testing.assert_close(
             sim.body_contact_force_w, c_force, rtol=0, atol=0.02 * float(c_force.abs().max())
@@ -468,6 +482,54 @@ def test_set_friction_matches_c(sim, model):
 
     # slip at friction 0.3 is sensitive to float32 rounding: 10 steps (measured 15 steps: 1.7e-2)
     _check_against_c(sim, model, edit, world=1, steps=10)
+
+
+def test_mask_selection_equals_ids(sim):
+    """Reset, pushes and every setter given a bool mask [N] and values [N, ...] change exactly
+    what the index form changes; the unselected rows' values (NaN here) are ignored."""
+    sel = _ids(1, 3)
+    mask = torch.zeros(N, dtype=torch.bool)
+    mask[sel] = True
+    gen = torch.Generator().manual_seed(5)
+    qpos, qvel = default_state(N, root_height=robot.DEFAULT_ROOT_HEIGHT + 0.02)
+    qvel[:, 6:] = 0.1 * torch.randn(N, 29, generator=gen)
+    push = sim.qvel.clone()
+    push[:, 0] = 0.4
+    friction = 0.3 + torch.rand(N, generator=gen)
+    mass = sim.default_body_mass * (0.8 + 0.4 * torch.rand(N, robot.NUM_BODIES, generator=gen))
+    com = sim.default_body_com_b + 0.01 * torch.randn(N, robot.NUM_BODIES, 3, generator=gen)
+    kp = sim.default_kp * (1.0 + torch.rand(N, 29, generator=gen))
+    kd = sim.default_kd * (1.0 + torch.rand(N, 29, generator=gen))
+
+    def nan_elsewhere(x: torch.Tensor) -> torch.Tensor:
+        x = x.clone()
+        x[~mask] = float("nan")
+        return x
+
+    def apply(by_mask: bool) -> dict[str, torch.Tensor]:
+        _fresh(sim)
+        _roll(sim, _default_targets().expand(3, -1, -1))
+        pick = (lambda x: nan_elsewhere(x)) if by_mask else (lambda x: x[sel])
+        where = mask if by_mask else sel
+        sim.set_friction(where, pick(friction))
+        sim.set_body_mass(where, pick(mass))
+        sim.set_body_com(where, pick(com))
+        sim.set_actuator_gains(where, pick(kp), pick(kd))
+        sim.reset(where, pick(qpos), pick(qvel))
+        sim.set_qvel(where, pick(push.clone()))
+        out = {k: sim._model_field(k).clone() for k in ("geom_friction", "body_mass",
+               "body_subtreemass", "body_ipos", "actuator_gainprm", "actuator_biasprm")}  # fmt: skip
+        out.update({k: getattr(sim, k).clone() for k in ("qpos", "qvel", "body_lin_vel_w")})
+        out["foot_force"] = sim.foot_contact_force_w.clone()
+        sim.step(_default_targets())
+        out["qpos_after"] = sim.qpos.clone()
+        return out
+
+    by_ids, by_mask = apply(False), apply(True)
+    for k, v in by_ids.items():
+        torch.testing.assert_close(by_mask[k], v, rtol=0, atol=0, msg=k)
+    assert by_ids["qvel"][1, 0] == pytest.approx(0.4) and by_ids["qvel"][0, 0] != 0.4
+    assert torch.all(by_ids["foot_force"][sel] == 0.0)
 
 
 # --------------------------------------------------------------------------------- bad input

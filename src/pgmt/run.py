@@ -54,12 +54,14 @@ def resolve_hardware(cfg: RunConfig) -> RunConfig:
         device = f"cuda:{get_dist_info().local_rank}"  # one GPU per rank under torchrun
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise RuntimeError(f"device={device!r} but torch sees no CUDA device; use device=cpu")
+    if device == "cuda":
+        device = f"cuda:{torch.cuda.current_device()}"
     backend = cfg.backend
     if backend == "auto":
         backend = "mjwarp" if device.startswith("cuda") else "mujoco"
     if backend == "mujoco" and device != "cpu":
         raise ValueError(f"backend=mujoco runs on the CPU only, not device={device!r}")
-    num_envs = cfg.num_envs or (4096 if device.startswith("cuda") else 64)
+    num_envs = cfg.num_envs or (8192 if device.startswith("cuda") else 64)
     on_cpu = device == "cpu"
     if on_cpu and backend == "mujoco":
         # The physics threads share the cores with torch's: oversubscribed OpenMP barriers

@@ -54,7 +54,7 @@ class RunConfig:
     backend: str = "auto"
     """Physics backend: ``auto`` (mjwarp on CUDA, mujoco on CPU), ``mujoco`` or ``mjwarp``."""
     num_envs: int | None = None
-    """Parallel envs per process; None: 4096 on CUDA, 64 on the CPU."""
+    """Parallel envs per process; None: 8192 on CUDA, 64 on the CPU."""
     iterations: StageIterations = field(default_factory=StageIterations)
     iteration_cap: int | None = None
     """Upper bound on every stage's iterations, over what rows set (``train=smoke``: 1)."""

@@ -13,6 +13,8 @@ import sys
 SUBCOMMANDS: dict[str, str] = {
     "sim": "raw batched physics throughput of pgmt.sim (physics and env steps/s)",
     "env": "TrackingEnv env-steps/s (observations and rewards) against the raw simulator",
+    "scale": "one table over scenes and world counts: raw physics, TrackingEnv and PPO "
+    "env-steps/s, s/iteration and GPU memory, with the targets",
 }
 
 
@@ -25,6 +27,7 @@ def main(argv: list[str] | None = None) -> int:
         modules[name] = module
         module.add_arguments(sub.add_parser(name, help=help_text, description=help_text))
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # the command line, for reports
     return int(modules[args.command].run(args))
 
 

@@ -46,43 +46,70 @@ def _sync(device: torch.device) -> None:
         torch.cuda.synchronize()
 
 
-def measure(args: argparse.Namespace) -> dict[str, object]:
-    from pgmt.bench.sim import READOUTS, machine_name
-    from pgmt.envs import EnvConfig, RandomizationConfig, TrackingEnv
+def bench_motions(kind: str, device: str | torch.device):
+    """The benchmark's motions: ``synthetic`` (two 2-min clips: standing and a slow walk, few
+    resets) or ``builtin`` (the built-in set of 5-9 s clips)."""
     from pgmt.motion.library import MotionLibrary
     from pgmt.motion.process import process_clip
     from pgmt.motion.testing import synthetic_raw_clip
+
+    if kind == "builtin":
+        return MotionLibrary.from_config(device=device)
+    if kind != "synthetic":
+        raise ValueError(f"motions={kind!r}; use 'synthetic' or 'builtin'")
+    clips = [
+        process_clip(synthetic_raw_clip(num_frames=6000, name=f"bench{i}", speed=s,
+                                        yaw_rate=0.2, joint_amp=0.05))
+        for i, s in enumerate((0.0, 0.3))
+    ]  # fmt: skip
+    return MotionLibrary(clips, device=device)
+
+
+def build_env_and_raw(
+    stage: str,
+    worlds: int,
+    backend: str,
+    device: str,
+    motions,
+    *,
+    randomization: bool = True,
+    nthread: int = 1,
+    terrain=None,
+):
+    """A ``TrackingEnv`` of ``stage`` and a second, raw sim of the same scene, both ``worlds``
+    worlds; ``terrain`` (stage ``inject``): the terrain both stand on. Returns ``(env, raw)``."""
+    from pgmt.envs import EnvConfig, RandomizationConfig, TrackingEnv
     from pgmt.sim import build_scene, make_sim
 
-    n = args.worlds
-    if args.torch_threads > 0:
-        torch.set_num_threads(args.torch_threads)
-    opts = {"nthread": args.nthread} if args.backend == "mujoco" else {}
-    terrain = None
-    if args.stage == "inject":
-        from pgmt.terrain import TerrainConfig, generate_terrain
-
-        terrain = generate_terrain(TerrainConfig(), seed=0)
-    if args.motions == "builtin":
-        motions = MotionLibrary.from_config(device=args.device)
-    else:
-        clips = [
-            process_clip(synthetic_raw_clip(num_frames=6000, name=f"bench{i}", speed=s,
-                                            yaw_rate=0.2, joint_amp=0.05))
-            for i, s in enumerate((0.0, 0.3))
-        ]  # fmt: skip
-        motions = MotionLibrary(clips, device=args.device)
-    rz = RandomizationConfig(enabled=not args.no_randomization)
-    cfg = EnvConfig(num_envs=n, stage=args.stage, backend=args.backend, device=args.device,
+    opts = {"nthread": nthread} if backend == "mujoco" else {}
+    rz = RandomizationConfig(enabled=randomization)
+    cfg = EnvConfig(num_envs=worlds, stage=stage, backend=backend, device=device,
                     randomization=rz)  # fmt: skip
     model = build_scene(terrain)
-    env = TrackingEnv(cfg, motions, sim=make_sim(args.backend, model, n, device=args.device, **opts),
+    env = TrackingEnv(cfg, motions, sim=make_sim(backend, model, worlds, device=device, **opts),
                       terrain=terrain)  # fmt: skip
-    raw = make_sim(args.backend, model, n, device=args.device, **opts)
+    raw = make_sim(backend, model, worlds, device=device, **opts)
+    return env, raw
+
+
+def time_env_and_raw(
+    env, raw, *, steps: int, repeats: int, warmup: int, gain_scale: float
+) -> dict[str, object]:
+    """Time ``env.step_and_maybe_reset`` (zero actions) against ``raw.step`` + every read-out.
+
+    Both sides get the PD gains times ``gain_scale``; ``repeats`` interleaved blocks of
+    ``steps`` control steps after ``warmup`` untimed ones, each side's fastest block counts.
+    Times in seconds per block: ``env_s``/``raw_s`` (CUDA: synchronised wall time; CPU:
+    process CPU time), ``env_wall_s``/``raw_wall_s`` (wall time), ``env_physics_s`` (the
+    env's own ``sim.step`` time in its fastest block); ``episodes_finished`` in the timed blocks.
+    """
+    from pgmt.bench.sim import READOUTS
+
+    n = raw.num_worlds
     ids = torch.arange(n, device=raw.device)
     for sim in (env.sim, raw):
-        sim.set_actuator_gains(ids, args.gain_scale * sim.default_kp.repeat(n, 1),
-                               args.gain_scale * sim.default_kd.repeat(n, 1))  # fmt: skip
+        sim.set_actuator_gains(ids, gain_scale * sim.default_kp.repeat(n, 1),
+                               gain_scale * sim.default_kd.repeat(n, 1))  # fmt: skip
     td = env.reset()
     raw.reset(ids, env.sim.qpos.clone(), env.sim.qvel.clone())
     # the env's own physics time, to separate its overhead from physics that got dearer (fallen
@@ -100,13 +127,13 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
         _sync(env.device)
         physics["cpu"] += clock() - c0
 
-    env.sim.step = timed_step
     action = torch.zeros(n, 29, device=env.device)
     targets = env._default_q.expand(n, -1).contiguous()
 
     def env_block(steps: int) -> tuple[float, float, float]:
         nonlocal td
         physics["cpu"] = 0.0
+        _sync(env.device)
         t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(steps):
             td["action"] = action
@@ -115,6 +142,7 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
         return time.perf_counter() - t0, time.process_time() - c0, physics["cpu"]
 
     def raw_block(steps: int) -> tuple[float, float]:
+        _sync(raw.device)
         t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(steps):
             raw.step(targets)
@@ -123,21 +151,54 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
         _sync(raw.device)
         return time.perf_counter() - t0, time.process_time() - c0
 
-    env_block(args.warmup)
-    raw_block(args.warmup)
-    env.episode_stats()
-    t_env, t_raw = [], []
-    for _ in range(args.repeats):
-        t_env.append(env_block(args.steps))
-        t_raw.append(raw_block(args.steps))
-    stats = env.episode_stats()
+    env.sim.step = timed_step
+    try:
+        env_block(warmup)
+        raw_block(warmup)
+        env.episode_stats()
+        t_env, t_raw = [], []
+        for _ in range(repeats):
+            t_env.append(env_block(steps))
+            t_raw.append(raw_block(steps))
+        stats = env.episode_stats()
+    finally:
+        del env.sim.step  # back to the sim's own method
     we, wr = min(t[0] for t in t_env), min(t[0] for t in t_raw)  # wall
     te, tr = min(t[1] for t in t_env), min(t[1] for t in t_raw)  # CPU
     k = 0 if cuda else 1  # GPU: wall time (CPU time does not see the device's work)
     best = min(t_env, key=lambda t: t[k])
-    own_physics = best[2]  # the env's sim.step time in its fastest block
     if cuda:
         te, tr = we, wr
+    return {
+        "env_s": te,
+        "raw_s": tr,
+        "env_wall_s": we,
+        "raw_wall_s": wr,
+        "env_physics_s": best[2],  # the env's sim.step time in its fastest block
+        "episodes_finished": stats.get("episode/count", 0.0),
+        "timing": ("wall time" if cuda else "process CPU time") + ", fastest block of each side",
+    }
+
+
+def measure(args: argparse.Namespace) -> dict[str, object]:
+    from pgmt.bench.sim import machine_name
+
+    n = args.worlds
+    if args.torch_threads > 0:
+        torch.set_num_threads(args.torch_threads)
+    terrain = None
+    if args.stage == "inject":
+        from pgmt.terrain import TerrainConfig, generate_terrain
+
+        terrain = generate_terrain(TerrainConfig(), seed=0)
+    motions = bench_motions(args.motions, args.device)
+    env, raw = build_env_and_raw(args.stage, n, args.backend, args.device, motions,
+                                 randomization=not args.no_randomization,
+                                 nthread=args.nthread, terrain=terrain)  # fmt: skip
+    t = time_env_and_raw(env, raw, steps=args.steps, repeats=args.repeats, warmup=args.warmup,
+                         gain_scale=args.gain_scale)  # fmt: skip
+    te, tr, we, wr = t["env_s"], t["raw_s"], t["env_wall_s"], t["raw_wall_s"]
+    own_physics = t["env_physics_s"]
     return {
         "benchmark": "env",
         "backend": args.backend,
@@ -158,11 +219,11 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
         "env_ms_per_step": 1e3 * te / args.steps,
         "sim_ms_per_step": 1e3 * tr / args.steps,
         "nthread": args.nthread,
-        "episodes_finished": stats.get("episode/count", 0.0),
-        "resets_per_step": stats.get("episode/count", 0.0) / (args.repeats * args.steps),
+        "episodes_finished": t["episodes_finished"],
+        "resets_per_step": t["episodes_finished"] / (args.repeats * args.steps),
         "machine": machine_name(args.device),
         "torch_threads": torch.get_num_threads(),
-        "timing": ("wall time" if cuda else "process CPU time") + ", fastest block of each side",
+        "timing": t["timing"],
     }
 
 

@@ -27,13 +27,13 @@ class ReferenceFrame:
     body_ang_vel_w: Tensor  # [N, B, 3]
     joint_pos: Tensor  # [N, J]
     joint_vel: Tensor  # [N, J]
+    contacts: Tensor  # [N, 2] bool (left, right foot)
 
 
 @dataclass
 class ReferenceSample(ReferenceFrame):
     """Reference at frames ``f`` (current, ``[N, ...]``) and ``f + 2^k − 1`` (``[N, K, ...]``)."""
 
-    contacts: Tensor  # [N, 2] bool
     at_end: Tensor  # [N] bool
     fut_joint_pos: Tensor  # [N, K, J]
     fut_joint_vel: Tensor  # [N, K, J]
@@ -59,12 +59,13 @@ class ReferenceReader:
 
     def read_frame(self, clip_ids: Tensor, frames: Tensor) -> ReferenceFrame:
         """The fields of ``read(clip_ids, frames)`` at the current frame that a reset needs
-        (same values; skips the future frames, contacts and rotation matrix)."""
+        (same values; skips the future frames and rotation matrix)."""
         m = self.motions
         if not self.integer:
             c = m.query(clip_ids, frames)
             return ReferenceFrame(c.body_pos_w, c.body_quat_w, c.body_lin_vel_w,
-                                  c.body_ang_vel_w, c.joint_pos, c.joint_vel)  # fmt: skip
+                                  c.body_ang_vel_w, c.joint_pos, c.joint_vel,
+                                  c.contacts)  # fmt: skip
         last = m.num_frames[clip_ids] - 1
         return self._gather_frame(
             m.offsets[clip_ids] + torch.minimum(frames.long(), last).clamp_min(0)
@@ -81,6 +82,7 @@ class ReferenceReader:
             body_ang_vel_w=sel(m.body_ang_vel_w, 0, g),
             joint_pos=sel(m.joint_pos, 0, g),
             joint_vel=sel(m.joint_vel, 0, g),
+            contacts=sel(m.contacts, 0, g),
         )
 
     def read(self, clip_ids: Tensor, frames: Tensor) -> ReferenceSample:
@@ -109,7 +111,6 @@ class ReferenceReader:
         cur = self._gather_frame(g0)
         return ReferenceSample(
             **vars(cur),
-            contacts=sel(m.contacts, 0, g0),
             at_end=at_end,
             fut_joint_pos=sel(m.joint_pos, 0, gf).view(*g.shape, -1),
             fut_joint_vel=sel(m.joint_vel, 0, gf).view(*g.shape, -1),

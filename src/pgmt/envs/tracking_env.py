@@ -41,6 +41,8 @@ from pgmt.envs.recovery import RecoveryPool, RecoverySchedule
 from pgmt.envs.reference import ReferenceReader
 from pgmt.envs.rewards import RewardManager
 from pgmt.envs.state import TrackingState
+from pgmt.sim.base import concrete_device
+from pgmt.selection import is_mask, put, rows, take
 
 TERRAIN_FAMILIES = ("flat", "slopes", "stairs", "boxes", "rough")
 _NO_SPEC = -1
@@ -74,7 +76,7 @@ class TrackingEnv(EnvBase):
         elevation=None,
         recovery_pool: RecoveryPool | None = None,
     ) -> None:
-        device = torch.device(cfg.device)
+        device = concrete_device(cfg.device)
         n = cfg.num_envs
         super().__init__(device=device, batch_size=torch.Size([n]))
         self.__dict__["_torchrl_native_autoreset"] = True
@@ -128,6 +130,13 @@ class TrackingEnv(EnvBase):
         # terrain (stage 2) -------------------------------------------------------------------
         self.terrain = terrain
         self.ground = GroundGrid.from_terrain(terrain, device) if terrain is not None else None
+        if terrain is not None:  # tiles an episode spec may name, as device tables
+            levels = np.arange(terrain.num_levels)[:, None]
+            cols = np.arange(terrain.num_cols)[None, :]
+            self._tile_center_w = torch.as_tensor(
+                np.asarray(terrain.tile_center_w(levels, cols)), dtype=torch.float32, device=device
+            )  # [L, C, 2]
+            self._tile_family = torch.as_tensor(terrain.tile_family, device=device).long()  # [L, C]
         self.curriculum = curriculum
         self.elevation = elevation
         if self.inject and terrain is not None:  # defaults when the caller passes none
@@ -208,6 +217,11 @@ class TrackingEnv(EnvBase):
         self._spec_episode = torch.zeros(n, **lg)  # 1: the current episode came from a spec
         self._stats = self._zero_stats()
         self._priv = ob.privileged_layout(robot.NUM_BODIES)
+        self._all_ids = torch.arange(n, device=device)
+        self._family_ids = torch.arange(len(TERRAIN_FAMILIES), device=device)
+        self.sync_free = self.device.type != "cpu"
+        """Resets and pushes by masks over all envs (no host reads; the default off the CPU)
+        instead of by the indices of the envs concerned (cheaper where host reads are free)."""
         self._make_specs()
 
     def __setattr__(self, name: str, value) -> None:
@@ -221,8 +235,9 @@ class TrackingEnv(EnvBase):
     def _native_autoreset_set_invalid_next_observation(self, tensordict: TensorDictBase) -> dict:
         """TorchRL's hook (same result): the ``next`` observations copied for the root, and
         NaN in ``next`` where an env is done. On the CPU a step in which no env is done skips
-        the ``where`` passes (the ``next`` observations would come out unchanged)."""
-        if self.device.type != "cpu":
+        the ``where`` passes (the ``next`` observations would come out unchanged); a sync-free
+        env always runs them."""
+        if self.sync_free:
             return super()._native_autoreset_set_invalid_next_observation(tensordict)
         next_td = tensordict.get("next")
         done = None
@@ -294,6 +309,19 @@ class TrackingEnv(EnvBase):
             raise ValueError(f"clip ids must lie in [0, {self.motions.num_clips})")
         if bool((cols[2] < 0).any()):
             raise ValueError("episode seeds must be >= 0")
+        if terrain_cols is not None:
+            if self.terrain is None:
+                raise ValueError("terrain_levels/cols given, but this env has no terrain")
+            lv, col = cols[3], cols[4]
+            tiled = col != _NO_SPEC
+            nl, nc = self.terrain.num_levels, self.terrain.num_cols
+            if bool(
+                ((lv[tiled] < 0) | (lv[tiled] >= nl) | (col[tiled] < 0) | (col[tiled] >= nc)).any()
+            ):
+                raise ValueError(
+                    f"terrain tiles must lie in levels [0, {nl}) and columns [0, {nc}) "
+                    f"(or column {_NO_SPEC}: the curriculum's tile)"
+                )
         self._pending[env_ids] = torch.stack(cols, dim=-1)
 
     def eval_readout(self) -> dict[str, Tensor]:
@@ -330,8 +358,8 @@ class TrackingEnv(EnvBase):
             mask = tensordict.get("_reset").reshape(n)
         if mask is None:
             mask = torch.ones(n, dtype=torch.bool, device=self.device)
-        ids = self._reset_envs(mask)
-        out = self._observe(self._read_state(), reset_ids=ids, push_history=False)
+        sel = self._reset_envs(mask)
+        out = self._observe(self._read_state(), reset_sel=sel, push_history=False)
         false = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
         out.update({"done": false, "terminated": false.clone(), "truncated": false.clone()})
         return out
@@ -343,13 +371,13 @@ class TrackingEnv(EnvBase):
         self.action_ring = torch.cat((action.unsqueeze(1), self.action_ring[:, :-1]), dim=1)
         idx = self.action_delay.view(-1, 1, 1).expand(-1, 1, action.shape[-1])
         applied = self.action_ring.gather(1, idx).squeeze(1)
-        self.sim.step(self._default_q + self._action_scale * applied)
-        self.step_count += 1
         if (
             cfg.randomization.enabled
             and cfg.randomization.push_vel_xy + cfg.randomization.push_vel_z > 0
         ):
-            self._push()
+            self._push(self.step_count + 1)
+        self.sim.step(self._default_q + self._action_scale * applied)
+        self.step_count += 1
 
         state = self._read_state(action=action)
         reward, _ = self.rewards.compute(state)
@@ -369,12 +397,12 @@ class TrackingEnv(EnvBase):
         # carry per-step history into the next step
         self.prev_action = action.clone()  # the caller may reuse its action buffer
         self._carry(state)
-        ids = None
-        if bool(done.any()):  # (a host sync on CUDA; the simulator's reset takes indices)
+        sel = None
+        if self.sync_free or bool(done.any()):
             self._record_finished(done, terminated, truncated)
-            ids = self._reset_envs(done)
+            sel = self._reset_envs(done)
             state = self._read_state()
-        out = self._observe(state, reset_ids=ids)
+        out = self._observe(state, reset_sel=sel)
         out.update({
             "reward": reward, "done": done.unsqueeze(-1), "terminated": terminated.unsqueeze(-1),
             "truncated": truncated.unsqueeze(-1),
@@ -456,27 +484,27 @@ class TrackingEnv(EnvBase):
                                       self.phase_time + self.dt)  # fmt: skip
         self.prev_contact = state.foot_contact
 
-    def _push(self) -> None:
-        push = (self.step_count % self.push_interval) == 0
-        if self.device.type == "cpu":
-            if not bool(push.any()):
-                return
-            ids = push.nonzero().squeeze(-1)
-            dv = rnd.push_velocity(
-                self.episode_seed[ids], self.step_count[ids], self.cfg.randomization
-            )
-            qvel = self.sim.qvel[ids].clone()
-            qvel[:, :3] += dv
-            self.sim.set_qvel(ids, qvel)
-        else:  # no host sync: every world rewritten, unpushed ones unchanged
-            dv = rnd.push_velocity(self.episode_seed, self.step_count, self.cfg.randomization)
+    def _push(self, step: Tensor) -> None:
+        """Velocity kicks where ``step [N]`` (the step being taken, 1-based) hits an env's push
+        interval; applied to the state this step's physics starts from."""
+        push = (step % self.push_interval) == 0
+        if self.sync_free:  # every world rewritten (unpushed ones unchanged); the step follows
+            dv = rnd.push_velocity(self.episode_seed, step, self.cfg.randomization)
             qvel = self.sim.qvel.clone()
             qvel[:, :3] += dv * push.unsqueeze(-1)
-            self.sim.set_qvel(torch.arange(self.cfg.num_envs, device=self.device), qvel)
+            self.sim.set_qvel(push, qvel, refresh=False)
+            return
+        if not bool(push.any()):
+            return
+        ids = push.nonzero().squeeze(-1)
+        dv = rnd.push_velocity(self.episode_seed[ids], step[ids], self.cfg.randomization)
+        qvel = self.sim.qvel[ids].clone()
+        qvel[:, :3] += dv
+        self.sim.set_qvel(ids, qvel, refresh=False)
 
     # ---- observations ----------------------------------------------------------------------
     def _observe(
-        self, state: TrackingState, reset_ids: Tensor | None, push_history: bool = True
+        self, state: TrackingState, reset_sel: Tensor | None, push_history: bool = True
     ) -> TensorDict:
         n = self.cfg.num_envs
         rot = R.quat_to_matrix(state.anchor_quat_w)  # [N, 3, 3]
@@ -491,8 +519,10 @@ class TrackingEnv(EnvBase):
         else:
             o_noisy = o_clean
         proprio = torch.cat((o_noisy, self.prev_action), dim=-1)  # [N, 96]
-        if reset_ids is not None:
-            self.history.fill_ids(reset_ids, proprio)
+        if reset_sel is not None and is_mask(reset_sel):
+            self.history.fill(reset_sel, proprio)
+        elif reset_sel is not None:
+            self.history.fill_ids(reset_sel, proprio)
         history = self.history.buf
         ref = self._ref
         reference = ob.reference_frames(
@@ -538,37 +568,46 @@ class TrackingEnv(EnvBase):
         # (time-out or clip end), else the share of the horizon they lasted
         frac = self.step_count.to(torch.float32) / self.horizon_steps
         self.recovery.update(torch.where(terminated, frac, torch.ones_like(frac)), done)
+        trainable = done & (self._spec_episode == 0)  # spec episodes move no sampler/curriculum
         if self.sampler is not None:
-            ids = done.nonzero().squeeze(-1) if self.device.type == "cpu" else None
-            trainable = done & (self._spec_episode == 0)
-            if ids is None:
+            if self.sync_free:
                 self.sampler.record(self.clip_id, self._frames(), terminated & trainable)
-            elif ids.numel():
-                keep = trainable[ids]
-                self.sampler.record(self.clip_id[ids][keep], self._frames()[ids][keep],
-                                    terminated[ids][keep])  # fmt: skip
-        if self.curriculum is not None and bool(done.any()):
-            ids = done.nonzero().squeeze(-1)
-            keep = self._spec_episode[ids] == 0
-            ids = ids[keep]
-            if ids.numel():
-                self.curriculum.update(ids, (truncated[ids]), terminated[ids])
+            else:
+                ids = trainable.nonzero().squeeze(-1)
+                if ids.numel():
+                    self.sampler.record(self.clip_id[ids], self._frames()[ids], terminated[ids])
+        if self.curriculum is not None:
+            if self.sync_free:
+                self.curriculum.update(trainable, truncated, terminated)
+            else:
+                ids = trainable.nonzero().squeeze(-1)
+                if ids.numel():
+                    self.curriculum.update(ids, truncated[ids], terminated[ids])
 
     def _reset_envs(self, mask: Tensor) -> Tensor:
-        """Start new episodes in the envs where ``mask [N]`` is set; returns their ids [M]."""
-        ids = mask.nonzero().squeeze(-1)
-        m = ids.numel()
-        if m == 0:
-            return ids
+        """Start new episodes in the envs where ``mask [N]`` is set; returns the selection.
+
+        With ``sync_free`` the selection is ``mask`` itself: every env's new episode is drawn
+        and only the masked ones are kept (no host read); otherwise it is ``mask``'s indices
+        ``[M]``. Either way the same per-episode arithmetic runs on the selected rows.
+        """
+        if self.sync_free:
+            sel, ids = mask, self._all_ids
+        else:
+            sel = ids = mask.nonzero().squeeze(-1)
+            if sel.numel() == 0:
+                return sel
+        m = rows(sel)
         cfg, dev = self.cfg, self.device
-        pending = self._pending[ids]  # [M, 5]
+        pending = take(self._pending, sel).clone()  # [·, 5]
         has_spec = pending[:, 0] != _NO_SPEC
-        self._pending[ids] = _NO_SPEC
-        self._spec_episode[ids] = has_spec.long()
-        self.episode_index[ids] += 1
-        train_seed = rnd.training_episode_seed(self._seed, ids, self.episode_index[ids])
+        put(self._pending, sel, _NO_SPEC)
+        put(self._spec_episode, sel, has_spec.long())
+        episode_index = take(self.episode_index, sel) + 1
+        put(self.episode_index, sel, episode_index)
+        train_seed = rnd.training_episode_seed(self._seed, ids, episode_index)
         seed = torch.where(has_spec, pending[:, 2], train_seed)
-        self.episode_seed[ids] = seed
+        put(self.episode_seed, sel, seed)
 
         # clip and start frame
         if self.sampler is not None:
@@ -581,8 +620,9 @@ class TrackingEnv(EnvBase):
         last = self.motions.num_frames[clip] - 1
         start = torch.minimum(torch.where(has_spec, pending[:, 1], start.to(dev).long()), last)
         start = start.clamp_min(0)
-        self.clip_id[ids], self.start_frame[ids] = clip, start
-        self.step_count[ids] = 0
+        put(self.clip_id, sel, clip)
+        put(self.start_frame, sel, start)
+        put(self.step_count, sel, 0)
 
         # terrain tile
         spawn_xy = torch.zeros(m, 2, device=dev)
@@ -591,51 +631,49 @@ class TrackingEnv(EnvBase):
         if self.terrain is not None:
             if self.curriculum is not None:
                 if self._compat_table is not None:  # behaviour-terrain rule by motion tag
-                    rows = self._compat_table[self.motions.tag_ids[clip]]
-                    self.curriculum.make_compatible(ids, rows)
-                spawn_xy = self.curriculum.spawn_xy_w(ids).to(dev, torch.float32)
-                family = self.curriculum.family[ids].to(dev).long()
-                level = self.curriculum.level[ids].to(dev).long()
+                    compat = self._compat_table[self.motions.tag_ids[clip]]
+                    self.curriculum.make_compatible(sel, compat)
+                spawn_xy = self.curriculum.spawn_xy_w(sel).to(dev, torch.float32)
+                family = take(self.curriculum.family, sel).to(dev).long()
+                level = take(self.curriculum.level, sel).to(dev).long()
             spec_tile = has_spec & (pending[:, 4] != _NO_SPEC)
-            if bool(spec_tile.any()):
-                sl, sc = pending[:, 3].cpu().numpy(), pending[:, 4].clamp_min(0).cpu().numpy()
-                centre = torch.as_tensor(
-                    np.asarray(self.terrain.tile_center_w(sl, sc)), dtype=torch.float32, device=dev
-                ).reshape(m, 2)
-                tf = torch.as_tensor(np.asarray(self.terrain.tile_family)[sl, sc], device=dev)
-                spawn_xy = torch.where(spec_tile[:, None], centre, spawn_xy)
-                family = torch.where(spec_tile, tf.long().reshape(m), family)
-                level = torch.where(spec_tile, pending[:, 3], level)
-        self.family[ids], self.level[ids] = family, level
+            spec_level, spec_col = pending[:, 3].clamp_min(0), pending[:, 4].clamp_min(0)
+            spawn_xy = torch.where(
+                spec_tile[:, None], self._tile_center_w[spec_level, spec_col], spawn_xy
+            )
+            family = torch.where(spec_tile, self._tile_family[spec_level, spec_col], family)
+            level = torch.where(spec_tile, pending[:, 3], level)
+        put(self.family, sel, family)
+        put(self.level, sel, level)
         if self.inject:
-            self.term_delay[ids] = tm.termination_delay(level, cfg.terminations)
-            shifts = self.relaxation.shifts(self.family, self.level)
-            self.relax_shift = shifts
+            put(self.term_delay, sel, tm.termination_delay(level, cfg.terminations))
+            self.relax_shift = self.relaxation.shifts(self.family, self.level)
         else:
-            self.term_delay[ids] = cfg.terminations.delay_base_steps
+            put(self.term_delay, sel, cfg.terminations.delay_base_steps)
 
         # randomisation draws
         rz = cfg.randomization
         d = rnd.draw_episode(seed, rz, robot.NUM_BODIES, self._com_ids.numel(), robot.NUM_JOINTS,
                              self.dt)  # fmt: skip
-        self.action_delay[ids] = d.action_delay.clamp(0, self.action_ring.shape[1] - 1)
-        self.encoder_bias[ids] = d.encoder_bias
-        self._bias67[ids, 9:38] = d.encoder_bias
-        self.push_interval[ids] = d.push_interval
+        put(self.action_delay, sel, d.action_delay.clamp(0, self.action_ring.shape[1] - 1))
+        put(self.encoder_bias, sel, d.encoder_bias)
+        bias67 = torch.zeros(m, 67, device=dev)
+        bias67[:, 9:38] = d.encoder_bias
+        put(self._bias67, sel, bias67)
+        put(self.push_interval, sel, d.push_interval)
         if rz.enabled:
-            self.friction[ids] = d.friction
-            self.sim.set_friction(ids, d.friction)
-            self.sim.set_body_mass(ids, self.sim.default_body_mass * d.mass_scale)
+            put(self.friction, sel, d.friction)
+            self.sim.set_friction(sel, d.friction)
+            self.sim.set_body_mass(sel, self.sim.default_body_mass * d.mass_scale)
             com = self.sim.default_body_com_b.expand(m, -1, -1).clone()
             com[:, self._com_ids] += d.com_offset_b
-            self.sim.set_body_com(ids, com)
+            self.sim.set_body_com(sel, com)
 
         # initial state: on the reference (perturbed), or from the recovery pool
         ref = self.reference.read_frame(clip, start)  # the first frame only
         ref_root_w = ref.body_pos_w[:, 0]
         ref_root_quat_w = ref.body_quat_w[:, 0]
-        ref_root_xy = ref_root_w[:, :2]
-        self.ref_offset_w[ids, :2] = spawn_xy - ref_root_xy
+        put(self.ref_offset_w, sel, torch.nn.functional.pad(spawn_xy - ref_root_w[:, :2], (0, 1)))
         ground0 = self.ground.height_at(spawn_xy) if self.ground is not None else 0.0
         dyaw = R.quat_from_yaw(d.init_root[:, 2])
         qpos = torch.empty(m, 36, device=dev)
@@ -655,38 +693,35 @@ class TrackingEnv(EnvBase):
         if self.recovery_pool is not None:
             u = rnd.counter_uniform(seed, 0, rnd.PURPOSE["recovery"], 2)
             rec = (u[:, 0] < self.recovery.fraction) & ~has_spec
-            if bool(rec.any()):
+            if self.sync_free or bool(rec.any()):
                 pq, pv = self.recovery_pool.pick(u[:, 1], spawn_xy, ground0, d.init_root[:, 2])
                 qpos = torch.where(rec[:, None], pq, qpos)
                 qvel = torch.where(rec[:, None], pv, qvel)
-        self.recovering[ids] = rec
-        self._episode_block[ids] = ob.episode_block(
-            torch.nn.functional.one_hot(family, len(TERRAIN_FAMILIES)),
-            level,
-            rec,
-            self.friction[ids],
-        )
+        put(self.recovering, sel, rec)
+        put(self._episode_block, sel, ob.episode_block(
+            family[:, None] == self._family_ids, level, rec,
+            take(self.friction, sel),
+        ))  # fmt: skip
         s = self._stats
-        s["starts"] += m
-        s["recovery_starts"] += rec.sum()
-        self.sim.reset(ids, qpos, qvel)
+        chosen = mask if self.sync_free else None
+        s["starts"] += m if chosen is None else chosen.sum()
+        s["recovery_starts"] += (rec if chosen is None else rec & chosen).sum()
+        self.sim.reset(sel, qpos, qvel)
 
         # per-episode buffers
-        self.action_ring[ids] = 0.0
-        self.prev_action[ids] = 0.0
-        self.fail_count[ids] = 0
-        self.episode_return[ids] = 0.0
-        self.phase_time[ids] = 0.0
+        for buf in (self.action_ring, self.prev_action, self.episode_return, self.phase_time):
+            put(buf, sel, 0.0)
+        put(self.fail_count, sel, 0)
         if self.elevation is not None:
-            self.elevation.reset(ids, episode_ids=seed)
-        bl = self.sim.body_lin_vel_w[ids]
+            self.elevation.reset(sel, episode_ids=seed)
+        body_lin_vel_w = take(self.sim.body_lin_vel_w, sel)
         ee = self.layout.end_effectors
-        self.prev_anchor_lin_vel[ids] = bl[:, self.layout.anchor]
-        self.prev_ee_vel[ids] = bl[:, ee]
-        self.prev_ref_ee_vel[ids] = ref.body_lin_vel_w[:, ee]
-        ff = self.sim.foot_contact_force_w[ids]
-        self.prev_contact[ids] = ff.norm(dim=-1) > cfg.rewards.contact_force_threshold
-        return ids
+        put(self.prev_anchor_lin_vel, sel, body_lin_vel_w[:, self.layout.anchor])
+        put(self.prev_ee_vel, sel, body_lin_vel_w[:, ee])
+        put(self.prev_ref_ee_vel, sel, ref.body_lin_vel_w[:, ee])
+        # a reset world has no contact forces until it steps: its reference's contacts stand in
+        put(self.prev_contact, sel, ref.contacts.bool())
+        return sel
 
     # ---- diagnostics and checkpoints -------------------------------------------------------
     def episode_stats(self) -> dict[str, float]:

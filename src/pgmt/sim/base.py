@@ -5,9 +5,15 @@ tensors; this base class checks every input, maps joint targets to actuators, an
 read-outs (`robot.BODY_NAMES` order, world body excluded) from those raw fields, so both backends
 give read-outs of the same meaning.
 
-State after `step` / `reset`: ``qpos``/``qvel`` are the current state; body poses and velocities
-and position/velocity sensors are recomputed at that state; acceleration-stage sensors (foot and
-body contact forces, accelerometers) are those of the last physics substep.
+State after `step`: ``qpos``/``qvel`` are the current state; body poses and velocities and
+position/velocity sensors are recomputed at that state; acceleration-stage sensors (foot and body
+contact forces, accelerometers) are those of the last physics substep. After `reset` they read
+zero in the reset worlds (no substep has run there yet).
+
+Worlds are selected by ``env_ids``: long indices ``[M]`` (values ``[M, ...]``), or a bool mask
+``[N]`` (values ``[N, ...]``, unselected rows ignored). The mask form never reads device values
+on the host, so on CUDA it keeps an env step free of synchronisation; it skips the value checks
+(e.g. friction >= 0) that the index form makes.
 """
 
 from __future__ import annotations
@@ -25,6 +31,14 @@ from pgmt.sim.scene import BODY_FORCE_SENSOR_PREFIX, FOOT_FORCE_SENSOR_NAMES
 
 FREE_QPOS = 7  # root position (3) + root quaternion wxyz (4)
 FREE_QVEL = 6  # root linear velocity world (3) + root angular velocity local (3)
+
+
+def concrete_device(device: str | torch.device) -> torch.device:
+    """``device`` with its index: ``cuda`` becomes ``cuda:<current>`` (tensors report theirs)."""
+    device = torch.device(device)
+    if device.type == "cuda" and device.index is None:
+        return torch.device("cuda", torch.cuda.current_device())
+    return device
 
 
 @dataclass(frozen=True)
@@ -170,7 +184,7 @@ class BatchedSim(ABC):
             raise ValueError(f"decimation must be a positive int, got {decimation!r}")
         self.model = model
         self.num_worlds = num_worlds
-        self.device = torch.device(device)
+        self.device = concrete_device(device)
         self.decimation = decimation
         self.physics_dt = float(model.opt.timestep)
         self.control_dt = self.physics_dt * decimation
@@ -208,6 +222,8 @@ class BatchedSim(ABC):
             -model.actuator_biasprm[lay.actuator_of_joint, 2], dtype=f32, device=dev
         )  # [J] N m s / rad
         self._cache: dict[str, Tensor] = {}
+        self.check_mask_values = self.device.type == "cpu"
+        """Check values given with a mask too (a host read; on by default on the CPU only)."""
 
     # ------------------------------------------------------------------ backend hooks
     @abstractmethod
@@ -248,14 +264,23 @@ class BatchedSim(ABC):
         return x.detach()
 
     def _check_ids(self, env_ids: Tensor) -> Tensor:
+        """``env_ids`` checked: long ``[M]`` in range and duplicate-free, or bool ``[N]``."""
         if not isinstance(env_ids, Tensor):
             raise TypeError(f"env_ids must be a torch.Tensor, got {type(env_ids).__name__}")
         if env_ids.device != self.device:
             raise ValueError(
                 f"env_ids is on {env_ids.device}, the sim is on {self.device}: move it first"
             )
+        if env_ids.dtype == torch.bool:
+            if tuple(env_ids.shape) != (self.num_worlds,):
+                raise ValueError(
+                    f"a world mask must have shape [{self.num_worlds}], got {tuple(env_ids.shape)}"
+                )
+            return env_ids
         if env_ids.dtype != torch.long:
-            raise TypeError(f"env_ids has dtype {env_ids.dtype}; pass torch.long indices")
+            raise TypeError(
+                f"env_ids has dtype {env_ids.dtype}; pass torch.long indices or a bool mask"
+            )
         if env_ids.dim() != 1:
             raise ValueError(f"env_ids must be 1-D [M], got shape {tuple(env_ids.shape)}")
         m = env_ids.numel()
@@ -276,23 +301,55 @@ class BatchedSim(ABC):
                 raise ValueError("env_ids contains duplicates; pass each world once")
         return env_ids
 
+    def _inspect_values(self, env_ids: Tensor) -> bool:
+        """Whether value checks may read tensors on the host (not for masks, unless
+        ``check_mask_values``)."""
+        return env_ids.dtype != torch.bool or self.check_mask_values
+
+    @staticmethod
+    def _write_rows(field: Tensor, env_ids: Tensor, fill) -> None:
+        """``fill(rows)`` edits the selected worlds' rows of ``field`` in place (a copy)."""
+        if env_ids.dtype == torch.bool:
+            rows = field.clone()
+            fill(rows)
+            field.copy_(torch.where(env_ids.view(-1, *([1] * (field.dim() - 1))), rows, field))
+        else:
+            rows = field[env_ids]
+            fill(rows)
+            field[env_ids] = rows
+
     # ------------------------------------------------------------------ control
     def reset(self, env_ids: Tensor, qpos: Tensor, qvel: Tensor) -> None:
-        """Put worlds ``env_ids [M]`` into state ``qpos [M, 36]``, ``qvel [M, 35]``.
+        """Put the selected worlds into state ``qpos [·, 36]``, ``qvel [·, 35]``.
 
         Time, warm start and applied forces are cleared and the actuator targets are set to the
-        reset joint positions; read-outs are valid afterwards. Other worlds are untouched.
+        reset joint positions; positions, velocities and their sensors are current afterwards,
+        acceleration-stage sensors read zero there. Other worlds are untouched.
         """
         env_ids = self._check_ids(env_ids)
-        m = env_ids.numel()
+        m = self._num_selected(env_ids)
         qpos = self._check_float("qpos", qpos, (m, FREE_QPOS + self.num_joints))
         qvel = self._check_float("qvel", qvel, (m, FREE_QVEL + self.num_joints))
         if m == 0:
             return
         ctrl = qpos.new_zeros(m, self.model.nu)
         ctrl[:, self._act_sel] = qpos[:, FREE_QPOS:]
-        self._reset(env_ids, qpos, qvel, ctrl)
+        if env_ids.dtype == torch.bool:
+            self._reset_masked(env_ids, qpos, qvel, ctrl)
+        else:
+            self._reset(env_ids, qpos, qvel, ctrl)
         self._cache.clear()
+
+    def _num_selected(self, env_ids: Tensor) -> int:
+        """Rows the values of a selection have: ``M`` for ids, ``N`` for a mask."""
+        return self.num_worlds if env_ids.dtype == torch.bool else env_ids.numel()
+
+    def _reset_masked(self, mask: Tensor, qpos: Tensor, qvel: Tensor, ctrl: Tensor) -> None:
+        """`_reset` of the worlds in ``mask [N]`` (values ``[N, ·]``); backends on a GPU
+        override it without host reads."""
+        ids = mask.nonzero().squeeze(-1)
+        if ids.numel():
+            self._reset(ids, qpos[ids], qvel[ids], ctrl[ids])
 
     def step(self, joint_pos_targets: Tensor) -> None:
         """Hold ``joint_pos_targets [N, 29]`` (rad, `robot.JOINT_NAMES` order) for
@@ -308,71 +365,97 @@ class BatchedSim(ABC):
         self._step(ctrl)
         self._cache.clear()
 
-    def set_qvel(self, env_ids: Tensor, qvel: Tensor) -> None:
-        """Overwrite the velocity ``qvel [M, 35]`` of worlds ``env_ids`` (e.g. pushes)."""
+    def set_qvel(self, env_ids: Tensor, qvel: Tensor, refresh: bool = True) -> None:
+        """Overwrite the velocity ``qvel [·, 35]`` of the selected worlds (e.g. pushes).
+
+        ``refresh=False`` skips recomputing the velocity read-outs: only for a write that a
+        `step` follows before anything is read.
+        """
         env_ids = self._check_ids(env_ids)
-        qvel = self._check_float("qvel", qvel, (env_ids.numel(), FREE_QVEL + self.num_joints))
-        if env_ids.numel():
+        qvel = self._check_float(
+            "qvel", qvel, (self._num_selected(env_ids), FREE_QVEL + self.num_joints)
+        )
+        if env_ids.dtype == torch.bool:
+            self._set_qvel_masked(env_ids, qvel, refresh)
+        elif env_ids.numel():
             self._set_qvel(env_ids, qvel)
-            self._cache.clear()
+        self._cache.clear()
+
+    def _set_qvel_masked(self, mask: Tensor, qvel: Tensor, refresh: bool) -> None:
+        """`_set_qvel` of the worlds in ``mask [N]`` (values ``[N, 35]``); backends on a GPU
+        override it without host reads (and may skip the refresh when told)."""
+        ids = mask.nonzero().squeeze(-1)
+        if ids.numel():
+            self._set_qvel(ids, qvel[ids])
 
     # ------------------------------------------------------------------ randomisation
     def set_friction(self, env_ids: Tensor, friction: Tensor) -> None:
-        """Sliding friction ``friction [M]`` of every geom in worlds ``env_ids``.
+        """Sliding friction ``friction [·]`` of every geom in the selected worlds.
 
         MuJoCo combines two geoms' friction by the maximum, so robot and ground geoms are set
         alike: the value is the robot-ground friction coefficient of that world.
         """
         env_ids = self._check_ids(env_ids)
-        friction = self._check_float("friction", friction, (env_ids.numel(),))
-        if bool((friction < 0).any()):
+        friction = self._check_float("friction", friction, (self._num_selected(env_ids),))
+        if self._inspect_values(env_ids) and bool((friction < 0).any()):
             raise ValueError("friction must be >= 0")
         field = self._model_field("geom_friction")  # [N, ngeom, 3]
-        field[env_ids, :, 0] = friction.to(field.dtype)[:, None]
+        value = friction.to(field.dtype)[:, None]
+
+        def fill(rows: Tensor) -> None:
+            rows[:, :, 0] = value
+
+        self._write_rows(field, env_ids, fill)
         self._model_changed()
 
     def set_body_mass(self, env_ids: Tensor, mass: Tensor) -> None:
-        """Masses ``mass [M, B]`` (kg) of the robot bodies in worlds ``env_ids``.
+        """Masses ``mass [·, B]`` (kg) of the robot bodies in the selected worlds.
 
         Inertias are kept; subtree masses follow. Constants MuJoCo derives at compile time
         (``body_invweight0``, ``dof_invweight0``, used only to scale constraint softness) are
         not recomputed.
         """
         env_ids = self._check_ids(env_ids)
-        mass = self._check_float("mass", mass, (env_ids.numel(), self.num_bodies))
-        if bool((mass <= 0).any()):
+        mass = self._check_float("mass", mass, (self._num_selected(env_ids), self.num_bodies))
+        if self._inspect_values(env_ids) and bool((mass <= 0).any()):
             raise ValueError("body masses must be > 0")
         body_mass = self._model_field("body_mass")  # [N, nbody]
-        rows = body_mass[env_ids]
-        rows[:, self._body_ids] = mass.to(rows.dtype)
-        body_mass[env_ids] = rows
+
+        def fill(rows: Tensor) -> None:
+            rows[:, self._body_ids] = mass.to(rows.dtype)
+
+        self._write_rows(body_mass, env_ids, fill)
         subtree = self._model_field("body_subtreemass")  # [N, nbody]
-        subtree[env_ids] = (rows @ self._subtree_t.T.to(rows.dtype)).to(subtree.dtype)
+        subtree.copy_((body_mass @ self._subtree_t.T.to(body_mass.dtype)).to(subtree.dtype))
         self._model_changed()
 
     def set_body_com(self, env_ids: Tensor, com_b: Tensor) -> None:
-        """Centre-of-mass offsets ``com_b [M, B, 3]`` (m, body frame) in worlds ``env_ids``."""
+        """Centre-of-mass offsets ``com_b [·, B, 3]`` (m, body frame) in the selected worlds."""
         env_ids = self._check_ids(env_ids)
-        com_b = self._check_float("com_b", com_b, (env_ids.numel(), self.num_bodies, 3))
-        ipos = self._model_field("body_ipos")  # [N, nbody, 3]
-        rows = ipos[env_ids]
-        rows[:, self._body_ids] = com_b.to(rows.dtype)
-        ipos[env_ids] = rows
+        com_b = self._check_float("com_b", com_b, (self._num_selected(env_ids), self.num_bodies, 3))
+
+        def fill(rows: Tensor) -> None:
+            rows[:, self._body_ids] = com_b.to(rows.dtype)
+
+        self._write_rows(self._model_field("body_ipos"), env_ids, fill)  # [N, nbody, 3]
         self._model_changed()
 
     def set_actuator_gains(self, env_ids: Tensor, kp: Tensor, kd: Tensor) -> None:
-        """PD gains ``kp [M, 29]`` (N m/rad), ``kd [M, 29]`` (N m s/rad) in worlds ``env_ids``."""
+        """PD gains ``kp [·, 29]`` (N m/rad), ``kd [·, 29]`` (N m s/rad) in the selected worlds."""
         env_ids = self._check_ids(env_ids)
-        kp = self._check_float("kp", kp, (env_ids.numel(), self.num_joints))
-        kd = self._check_float("kd", kd, (env_ids.numel(), self.num_joints))
-        gain = self._model_field("actuator_gainprm")  # [N, nu, 10]
-        bias = self._model_field("actuator_biasprm")  # [N, nu, 10]
-        g_rows, b_rows = gain[env_ids], bias[env_ids]
-        g_rows[:, self._act_ids, 0] = kp.to(g_rows.dtype)
-        b_rows[:, self._act_ids, 1] = -kp.to(b_rows.dtype)
-        b_rows[:, self._act_ids, 2] = -kd.to(b_rows.dtype)
-        gain[env_ids] = g_rows
-        bias[env_ids] = b_rows
+        m = self._num_selected(env_ids)
+        kp = self._check_float("kp", kp, (m, self.num_joints))
+        kd = self._check_float("kd", kd, (m, self.num_joints))
+
+        def fill_gain(rows: Tensor) -> None:
+            rows[:, self._act_ids, 0] = kp.to(rows.dtype)
+
+        def fill_bias(rows: Tensor) -> None:
+            rows[:, self._act_ids, 1] = -kp.to(rows.dtype)
+            rows[:, self._act_ids, 2] = -kd.to(rows.dtype)
+
+        self._write_rows(self._model_field("actuator_gainprm"), env_ids, fill_gain)  # [N, nu, 10]
+        self._write_rows(self._model_field("actuator_biasprm"), env_ids, fill_bias)  # [N, nu, 10]
         self._model_changed()
 
     # ------------------------------------------------------------------ read-outs

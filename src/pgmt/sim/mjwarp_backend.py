@@ -4,7 +4,9 @@ All worlds live in one `mujoco_warp.Data`; torch reads and writes its arrays in 
 zero-copy `wp.to_torch` views. The randomisable model fields are put on the device with a
 leading world dimension (``put_model(batch_sizes=...)``; mujoco-warp indexes such fields by
 ``worldid % shape[0]``), so per-world values are plain tensor writes. On CUDA the
-``decimation`` substeps are captured once as a CUDA graph and replayed each `step`.
+``decimation`` substeps, and the kinematics refresh after a reset, are captured once as CUDA
+graphs and replayed. A reset refreshes kinematics only (mujoco-warp runs every world, and a full
+forward pass would cost about one more substep per control step).
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import contextlib
 
 import mujoco
 import mujoco_warp as mjw
+import numpy as np
 import torch
 import warp as wp
 from torch import Tensor
@@ -65,6 +68,7 @@ class MjwarpSim(BatchedSim):
         self._wp_device = wp.device_from_torch(tdev)
         self.use_cuda_graph = bool(use_cuda_graph) and self._wp_device.is_cuda
         self._graph = None
+        self._refresh_graph = None
         if self._wp_device.is_cuda:
             self._stream = torch.cuda.Stream(device=tdev)
             self._wp_stream = wp.stream_from_torch(self._stream)
@@ -93,6 +97,11 @@ class MjwarpSim(BatchedSim):
             if a.size
         ]
         self._fields = {f: view(getattr(self._m, f)) for f in BATCHED_MODEL_FIELDS}
+        acc = np.flatnonzero(model.sensor_needstage == mujoco.mjtStage.mjSTAGE_ACC)
+        cols = np.concatenate(
+            [model.sensor_adr[i] + np.arange(model.sensor_dim[i]) for i in acc] or [[]]
+        )
+        self._acc_sensor_cols = torch.as_tensor(cols, dtype=torch.long, device=tdev)
         if self.use_cuda_graph:
             self._capture()
 
@@ -133,7 +142,10 @@ class MjwarpSim(BatchedSim):
             self._substeps()
             with wp.ScopedCapture(device=self._wp_device, stream=self._wp_stream) as capture:
                 self._substeps()
+            with wp.ScopedCapture(device=self._wp_device, stream=self._wp_stream) as refresh:
+                self._refresh_kinematics()
         self._graph = capture.graph
+        self._refresh_graph = refresh.graph
         self._views["qpos"].copy_(saved["qpos"])
         self._views["qvel"].copy_(saved["qvel"])
         for t, s in zip(self._state_to_clear, saved_clear, strict=True):
@@ -142,21 +154,36 @@ class MjwarpSim(BatchedSim):
             mjw.forward(self._m, self._d)
 
     # ------------------------------------------------------------------ hooks
+    def _refresh(self) -> None:
+        with self._scope():
+            if self._refresh_graph is not None:
+                wp.capture_launch(self._refresh_graph)
+            else:
+                self._refresh_kinematics()
+
     def _reset(self, env_ids: Tensor, qpos: Tensor, qvel: Tensor, ctrl: Tensor) -> None:
         self._views["qpos"][env_ids] = qpos
         self._views["qvel"][env_ids] = qvel
         self._ctrl[env_ids] = ctrl
         for t in self._state_to_clear:
             t[env_ids] = 0
-        # forward runs on every world; keep the other worlds' sensors (their acceleration-stage
-        # values belong to their last substep, as after a step)
+        self._views["sensordata"][env_ids[:, None], self._acc_sensor_cols] = 0
+        self._refresh()
+
+    def _reset_masked(self, mask: Tensor, qpos: Tensor, qvel: Tensor, ctrl: Tensor) -> None:
+        def put(field: Tensor, value: Tensor) -> None:
+            sel = mask.view(-1, *([1] * (field.dim() - 1)))
+            field.copy_(torch.where(sel, value.to(field.dtype), field))
+
+        put(self._views["qpos"], qpos)
+        put(self._views["qvel"], qvel)
+        put(self._ctrl, ctrl)
+        for t in self._state_to_clear:
+            put(t, torch.zeros((), dtype=t.dtype, device=t.device))
         sensordata = self._views["sensordata"]
-        keep = torch.ones(self.num_worlds, dtype=torch.bool, device=self.device)
-        keep[env_ids] = False
-        saved = sensordata[keep]
-        with self._scope():
-            mjw.forward(self._m, self._d)
-        sensordata[keep] = saved
+        acc = sensordata[:, self._acc_sensor_cols]
+        sensordata[:, self._acc_sensor_cols] = torch.where(mask[:, None], 0, acc)
+        self._refresh()
 
     def _step(self, ctrl: Tensor) -> None:
         self._ctrl.copy_(ctrl)
@@ -168,8 +195,13 @@ class MjwarpSim(BatchedSim):
 
     def _set_qvel(self, env_ids: Tensor, qvel: Tensor) -> None:
         self._views["qvel"][env_ids] = qvel
-        with self._scope():
-            self._refresh_kinematics()
+        self._refresh()
+
+    def _set_qvel_masked(self, mask: Tensor, qvel: Tensor, refresh: bool) -> None:
+        field = self._views["qvel"]
+        field.copy_(torch.where(mask[:, None], qvel.to(field.dtype), field))
+        if refresh:
+            self._refresh()
 
     def _raw(self, name: str) -> Tensor:
         return self._views[name]

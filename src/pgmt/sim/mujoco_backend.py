@@ -52,7 +52,8 @@ class MujocoSim(BatchedSim):
         self._qpos[ids] = qpos.numpy()
         self._qvel[ids] = qvel.numpy()
         self._ctrl[ids] = ctrl.numpy()
-        self._batch.forward(ids)  # mj_forward: every read-out current at the new state
+        # positions and velocities current; the reset left acceleration-stage sensors at zero
+        self._batch.forward(ids, stage=mujoco.mjtStage.mjSTAGE_VEL)
 
     def _step(self, ctrl: Tensor) -> None:
         self._ctrl[...] = ctrl.numpy()

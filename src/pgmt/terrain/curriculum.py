@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from pgmt.selection import is_mask, put, rows, take
 from pgmt.terrain.config import FAMILIES, CurriculumConfig
 from pgmt.terrain.generator import Terrain
 
@@ -80,25 +81,26 @@ class TerrainCurriculum:
     def _draw_family(self, m: int, weights: Tensor) -> Tensor:
         return torch.multinomial(weights, 1, generator=self._gen).view(m)
 
-    def _pick_columns(self, env_ids: Tensor) -> None:
-        f = self.family[env_ids]
-        u = torch.rand(len(env_ids), generator=self._gen, device=self.device)
+    def _pick_columns(self, sel: Tensor) -> None:
+        f = take(self.family, sel)
+        u = torch.rand(rows(sel), generator=self._gen, device=self.device)
         k = (u * self._ncols[f]).long().clamp(max=self._ncols[f] - 1)
-        self.col[env_ids] = self._cols[f, k]
+        put(self.col, sel, self._cols[f, k])
 
     # --- curriculum -----------------------------------------------------------------------------
     def update(self, env_ids: Tensor, completed: Tensor, failed: Tensor) -> None:
-        """After episodes of ``env_ids [M]`` end: +promote if ``completed``, -demote if ``failed``.
+        """After the episodes of ``env_ids`` end: +promote if ``completed``, -demote if ``failed``.
 
-        Envs completing at the top level go to a random level when ``reroll_at_max``. Each
-        updated env moves to a (random) column of its family.
+        ``env_ids``: long ``[M]`` or a bool mask ``[N]`` (`pgmt.selection`), ``completed`` and
+        ``failed`` one bool per selected row. Envs completing at the top level go to a random
+        level when ``reroll_at_max``. Each updated env moves to a (random) column of its family.
         """
-        env_ids = env_ids.to(self.device, torch.long)
+        sel = _selection(env_ids, self.device)
         completed = completed.to(self.device, torch.bool).view(-1)
         failed = failed.to(self.device, torch.bool).view(-1)
-        if not (len(completed) == len(failed) == len(env_ids)):
-            raise ValueError("env_ids, completed and failed must have the same length [M]")
-        lv = self.level[env_ids]
+        if not (len(completed) == len(failed) == rows(sel)):
+            raise ValueError("completed and failed need one entry per selected env")
+        lv = take(self.level, sel)
         at_max = lv >= self.max_level
         new = (
             lv
@@ -110,58 +112,76 @@ class TerrainCurriculum:
                 0, self.num_levels, lv.shape, generator=self._gen, device=self.device
             )
             new = torch.where(completed & at_max, rnd, new)
-        self.level[env_ids] = new.clamp(0, self.max_level)
-        self._pick_columns(env_ids)
+        put(self.level, sel, new.clamp(0, self.max_level))
+        self._pick_columns(sel)
 
     def spawn_xy_w(self, env_ids: Tensor) -> Tensor:
-        """World xy ``[M, 2]``: tile centre + uniform offset in ``[-spawn_offset_m, +]^2``."""
-        env_ids = env_ids.to(self.device, torch.long)
-        c = self._tile_center_w[self.level[env_ids], self.col[env_ids]]
-        u = torch.rand(len(env_ids), 2, generator=self._gen, device=self.device)
+        """World xy ``[·, 2]`` of the selection: tile centre + uniform offset in
+        ``[-spawn_offset_m, +]^2``."""
+        sel = _selection(env_ids, self.device)
+        c = self._tile_center_w[take(self.level, sel), take(self.col, sel)]
+        u = torch.rand(rows(sel), 2, generator=self._gen, device=self.device)
         return c + (2 * u - 1) * self.cfg.spawn_offset_m
+
+    def tile_center_w(self, level: Tensor, col: Tensor) -> Tensor:
+        """World xy ``[M, 2]`` of the centres of tiles ``(level [M], col [M])`` (on the device)."""
+        return self._tile_center_w[level, col]
 
     # --- behaviour-terrain compatibility ---------------------------------------------------------
     def max_level_table(self, tags: Sequence[str]) -> Tensor:
         """Highest allowed level ``[T, F]`` long per tag and family (-1 = family not allowed)."""
-        rows = []
+        table_rows = []
         for tag in tags:
             rule = self.cfg.compat.get(tag)
             if rule is None:
-                rows.append([self.max_level] * len(FAMILIES))
+                table_rows.append([self.max_level] * len(FAMILIES))
                 continue
             unknown = set(rule) - set(FAMILIES)
             if unknown:
                 raise ValueError(f"compat[{tag!r}] names unknown families {sorted(unknown)}")
-            rows.append([min(int(rule[f]), self.max_level) if f in rule else -1 for f in FAMILIES])
-        return torch.tensor(rows, dtype=torch.long, device=self.device).view(
+            table_rows.append(
+                [min(int(rule[f]), self.max_level) if f in rule else -1 for f in FAMILIES]
+            )
+        table = torch.tensor(table_rows, dtype=torch.long, device=self.device).view(
             len(tags), len(FAMILIES)
         )
+        empty = ((self.family_weights[None] * (table >= 0)).sum(1) <= 0).cpu()
+        if bool(empty.any()):
+            bad = [t for t, e in zip(tags, empty.tolist(), strict=True) if e]
+            raise ValueError(
+                f"curriculum.compat allows tags {bad} only on families absent from the terrain "
+                "(zero weight): allow at least one family the terrain has"
+            )
+        return table
 
     def compatible(self, env_ids: Tensor, max_level: Tensor) -> Tensor:
-        """Bool ``[M]``: is each env's (family, level) allowed by its row ``max_level [M, F]``?"""
-        env_ids = env_ids.to(self.device, torch.long)
-        allowed = max_level.gather(1, self.family[env_ids, None]).view(-1)
-        return self.level[env_ids] <= allowed
+        """Bool ``[·]``: is each selected env's (family, level) allowed by its row
+        ``max_level [·, F]``?"""
+        sel = _selection(env_ids, self.device)
+        allowed = max_level.gather(1, take(self.family, sel)[:, None]).view(-1)
+        return take(self.level, sel) <= allowed
 
     def make_compatible(self, env_ids: Tensor, max_level: Tensor) -> None:
         """Move excluded envs: redraw the family among allowed ones (by proportion) if needed,
-        then cap the level at the allowed maximum. ``max_level [M, F]``: rows of
-        ``max_level_table`` for each env's motion. A row allowing nothing raises ValueError."""
-        env_ids = env_ids.to(self.device, torch.long)
+        then cap the level at the allowed maximum. ``max_level [·, F]``: rows of
+        ``max_level_table`` for each selected env's motion. A row allowing nothing raises
+        ValueError for indices (a mask is never read back: `max_level_table` checked its rows)."""
+        sel = _selection(env_ids, self.device)
         max_level = max_level.to(self.device, torch.long)
-        ok_family = max_level >= 0  # [M, F]
-        weights = self.family_weights[None] * ok_family  # [M, F]
-        if bool((weights.sum(1) <= 0).any()):
+        ok_family = max_level >= 0  # [·, F]
+        weights = self.family_weights[None] * ok_family  # [·, F]
+        host_checks = not is_mask(sel)
+        if host_checks and bool((weights.sum(1) <= 0).any()):
             raise ValueError("a motion's compat rule allows no family present in the terrain")
-        fam = self.family[env_ids]
+        fam = take(self.family, sel)
         bad_family = ~ok_family.gather(1, fam[:, None]).view(-1)
-        if bool(bad_family.any()):
-            redraw = self._draw_family(len(env_ids), weights)
-            self.family[env_ids] = torch.where(bad_family, redraw, fam)
-        fam = self.family[env_ids]
+        if not host_checks or bool(bad_family.any()):
+            redraw = self._draw_family(rows(sel), weights)
+            put(self.family, sel, torch.where(bad_family, redraw, fam))
+        fam = take(self.family, sel)
         cap = max_level.gather(1, fam[:, None]).view(-1)
-        self.level[env_ids] = torch.minimum(self.level[env_ids], cap)
-        self._pick_columns(env_ids)
+        put(self.level, sel, torch.minimum(take(self.level, sel), cap))
+        self._pick_columns(sel)
 
     # --- reporting and checkpoints -------------------------------------------------------------
     def stats(self) -> dict[str, float]:
@@ -196,3 +216,8 @@ class TerrainCurriculum:
         self.level.copy_(state["level"].to(self.device))
         self.col.copy_(state["col"].to(self.device))
         self._gen.set_state(state["generator"])
+
+
+def _selection(env_ids: Tensor, device: torch.device) -> Tensor:
+    """A bool mask as given, indices as long on ``device``."""
+    return env_ids if is_mask(env_ids) else env_ids.to(device, torch.long)

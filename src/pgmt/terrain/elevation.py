@@ -25,6 +25,7 @@ from torch import Tensor
 
 from pgmt.hashing import M32 as _M32
 from pgmt.hashing import hash32, uniform_open
+from pgmt.selection import is_mask, put, take
 from pgmt.terrain.config import ElevationConfig
 from pgmt.terrain.generator import Terrain
 
@@ -127,26 +128,29 @@ class ElevationMap:
     def reset(self, env_ids: Tensor, episode_ids: Tensor | None = None) -> None:
         """Start new episodes: draw offset and delay, clear the delay buffer of ``env_ids``.
 
-        ``episode_ids [M]`` (long) fixes the random stream of each new episode (evaluation
+        ``env_ids``: long ``[M]`` or a bool mask ``[N]`` (`pgmt.selection`). ``episode_ids``
+        (long, one per selected row) fixes the random stream of each new episode (evaluation
         passes the matched-episode index); by default ``env_id + num_envs * resets_so_far``.
         """
-        env_ids = env_ids.to(self.device, torch.long)
+        sel = env_ids if is_mask(env_ids) else env_ids.to(self.device, torch.long)
+        count = take(self._reset_count, sel)
         if episode_ids is None:
-            episode_ids = env_ids + self.num_envs * self._reset_count[env_ids]
+            ids = torch.arange(self.num_envs, device=self.device) if is_mask(sel) else sel
+            episode_ids = ids + self.num_envs * count
         episode_ids = episode_ids.to(self.device, torch.long)
-        self._reset_count[env_ids] += 1
+        put(self._reset_count, sel, count + 1)
         key = hash32(hash32(self._seed32 + (episode_ids & _M32)) ^ ((episode_ids >> 32) & _M32))
-        self._episode_key[env_ids] = key
-        self.frame[env_ids] = 0
+        put(self._episode_key, sel, key)
+        put(self.frame, sel, 0)
         cfg = self.cfg
         u_off = uniform_open(hash32(key ^ hash32(torch.full_like(key, _STREAM_OFFSET + 0xABC))))
-        self.offset_m[env_ids] = (2 * u_off - 1) * cfg.offset_max_m
+        put(self.offset_m, sel, (2 * u_off - 1) * cfg.offset_max_m)
         u_del = uniform_open(hash32(key ^ hash32(torch.full_like(key, _STREAM_DELAY + 0xDE1))))
         span = cfg.delay_max_frames - cfg.delay_min_frames + 1
-        self.delay_frames[env_ids] = cfg.delay_min_frames + (u_del * span).long().clamp(
-            max=span - 1
+        put(
+            self.delay_frames, sel, cfg.delay_min_frames + (u_del * span).long().clamp(max=span - 1)
         )
-        self._fresh[env_ids] = True
+        put(self._fresh, sel, True)
 
     def points_w(self, anchor_pos_w: Tensor, yaw: Tensor) -> Tensor:
         """World xy ``[N, S, S, 2]`` of the map cells for anchors ``[N, 3]`` and yaws ``[N]``."""

@@ -1,0 +1,224 @@
+"""Learning curves against cumulative GPU-minutes, from one or more runs' ``metrics.jsonl``.
+
+    python -m pgmt.rl.curves runs/stage1 runs/stage2 --png curves.png --csv curves.csv \\
+        --label stage1 --label stage2
+
+Each input (a run folder or its ``metrics.jsonl``) is one stage; stages are laid end to end:
+the x of a later stage continues from the last GPU-minute of the one before (its own
+``time/wall_s`` restarts at 0), with a labelled vertical line at each boundary.
+
+GPU-minutes: ``time/wall_s`` is cumulative wall seconds of training (continued across resumes),
+and one GPU per process is assumed, times the world size: a record's ``world_size`` field if it
+has one, else ``world_size`` in the run folder's ``seeds.json`` (``pgmt.rl.rundir``), else 1.
+Each record adds ``(wall_s - previous wall_s) * world_size / 60``.
+
+Resumes: a run killed after its last checkpoint re-does those iterations after resuming, so its
+file holds the old records followed by repeated ones. Whenever the iteration number does not
+increase, the earlier records with iteration >= the new one are dropped: the last record of each
+iteration is kept and only the resumed timeline counts for time.
+
+Panels: episode length in seconds (``episode/length_mean`` control steps x 0.02 s), return per
+reward group, timeout rate, curriculum terrain level. ``None``/NaN values are gaps. Env steps
+(as logged, per stage) are in the CSV.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from pgmt.rl.logger import METRICS_FILE, read_metrics
+from pgmt.rl.rundir import SEEDS_FILE
+
+CONTROL_DT_S = 0.02
+RETURN_PREFIX = "episode/return/"
+BASE_COLUMNS = (
+    "stage",
+    "iteration",
+    "env_steps",
+    "gpu_minutes",
+    "episode_length_s",
+    "timeout_rate",
+    "terrain_level",
+)
+PANELS = (  # (title, CSV column or None for the return columns)
+    ("episode length (s)", "episode_length_s"),
+    ("return per group", None),
+    ("timeout rate", "timeout_rate"),
+    ("curriculum terrain level", "terrain_level"),
+)
+
+
+def _number(value: Any) -> float | None:
+    """A finite float, or ``None`` for None/NaN/inf."""
+    if value is None or not math.isfinite(float(value)):
+        return None
+    return float(value)
+
+
+def metrics_path(path: str | Path) -> Path:
+    """``path`` itself if it is a file, else ``path/metrics.jsonl``."""
+    path = Path(path)
+    found = path if path.is_file() else path / METRICS_FILE
+    if not found.is_file():
+        raise FileNotFoundError(f"no metrics file at {found}: pass a run folder or a .jsonl file")
+    return found
+
+
+def drop_repeated(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Records with strictly increasing iterations, a repeat replacing all records from it on."""
+    kept: list[dict[str, Any]] = []
+    for record in records:
+        if not isinstance(record.get("iteration"), int):
+            raise ValueError(f"record without an integer 'iteration': {record!r}")
+        while kept and kept[-1]["iteration"] >= record["iteration"]:
+            kept.pop()
+        kept.append(record)
+    return kept
+
+
+def run_world_size(run_dir: str | Path) -> int:
+    """``world_size`` from the run folder's ``seeds.json``, 1 if the file is missing."""
+    seeds = Path(run_dir) / SEEDS_FILE
+    if not seeds.is_file():
+        return 1
+    return int(json.loads(seeds.read_text()).get("world_size", 1))
+
+
+def curve_rows(
+    inputs: Sequence[str | Path],
+    labels: Sequence[str] | None = None,
+    control_dt_s: float = CONTROL_DT_S,
+) -> list[dict[str, Any]]:
+    """One row (CSV column -> value or ``None``) per kept record, stages one after another.
+
+    ``labels`` name the stages (default: the first record's ``stage``, else the file's folder).
+    """
+    if labels and len(labels) != len(inputs):
+        raise ValueError(f"{len(labels)} labels for {len(inputs)} inputs: give one per input")
+    rows: list[dict[str, Any]] = []
+    offset_gpu_s = 0.0  # GPU-seconds of the stages before this one
+    for i, source in enumerate(inputs):
+        path = metrics_path(source)
+        records = drop_repeated(read_metrics(path))
+        if not records:
+            raise ValueError(f"{path} holds no records: did the run log an iteration?")
+        default_ws = run_world_size(path.parent)
+        label = labels[i] if labels else str(records[0].get("stage") or path.parent.name)
+        gpu_s, prev_wall_s = 0.0, 0.0
+        for r in records:
+            wall_s = _number(r.get("time/wall_s"))
+            if wall_s is not None:
+                gpu_s += (wall_s - prev_wall_s) * int(r.get("world_size") or default_ws)
+                prev_wall_s = wall_s
+            length = _number(r.get("episode/length_mean"))
+            row = {
+                "stage": label,
+                "iteration": r["iteration"],
+                "env_steps": r.get("env_steps"),
+                "gpu_minutes": None if wall_s is None else (offset_gpu_s + gpu_s) / 60.0,
+                "episode_length_s": None if length is None else length * control_dt_s,
+                "timeout_rate": _number(r.get("episode/timeout_rate")),
+                "terrain_level": _number(r.get("curriculum/terrain_level_mean")),
+            }
+            for key, value in r.items():
+                if key.startswith(RETURN_PREFIX):
+                    row["return_" + key[len(RETURN_PREFIX) :]] = _number(value)
+            rows.append(row)
+        offset_gpu_s += gpu_s
+    names = [row["stage"] for row in rows]
+    if len(set(names)) != len(inputs):
+        raise ValueError(f"stage labels {sorted(set(names))} repeat: pass one --label per input")
+    return rows
+
+
+def columns(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """The fixed columns, then ``return_<group>`` for every group present (sorted)."""
+    groups = sorted({k for row in rows for k in row if k.startswith("return_")})
+    return [*BASE_COLUMNS, *groups]
+
+
+def write_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
+    """Write ``rows`` with a header; missing values are empty cells."""
+    path = Path(path)
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        names = columns(rows)
+        writer.writerow(names)
+        for row in rows:
+            writer.writerow(["" if row.get(n) is None else row[n] for n in names])
+    return path
+
+
+def plot_curves(rows: Sequence[dict[str, Any]], png: str | Path | None = None):
+    """Four panels against GPU-minutes (matplotlib Agg); saved to ``png`` if given.
+
+    Returns the figure (closed from pyplot's registry, still drawable).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    def series(name: str) -> list[float]:
+        return [math.nan if row.get(name) is None else float(row[name]) for row in rows]
+
+    x = series("gpu_minutes")
+    boundaries = []  # (last x of the stage before, label of the stage that starts)
+    last_x = 0.0
+    for i, row in enumerate(rows):
+        if i > 0 and row["stage"] != rows[i - 1]["stage"]:
+            boundaries.append((last_x, row["stage"]))
+        last_x = last_x if math.isnan(x[i]) else x[i]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True, constrained_layout=True)
+    for ax, (title, name) in zip(axes.flat, PANELS, strict=True):
+        names = [name] if name else [n for n in columns(rows) if n.startswith("return_")]
+        for n in names:
+            ax.plot(x, series(n), marker=".", markersize=3, label=n.removeprefix("return_"))
+        for bx, label in boundaries:
+            ax.axvline(bx, color="gray", linestyle="--", linewidth=1)
+            ax.annotate(
+                label,
+                (bx, 1),
+                xycoords=("data", "axes fraction"),
+                xytext=(3, -12),
+                textcoords="offset points",
+                fontsize=8,
+                color="gray",
+            )
+        ax.set_title(title)
+        if name is None and names:
+            ax.legend(fontsize=8)
+    for ax in axes[1]:
+        ax.set_xlabel("cumulative GPU-minutes")
+    if png is not None:
+        fig.savefig(png, dpi=100)
+    plt.close(fig)
+    return fig
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="python -m pgmt.rl.curves", description=__doc__.split("\n")[0]
+    )
+    parser.add_argument(
+        "inputs", nargs="+", help="run folders or metrics.jsonl files, one per stage"
+    )
+    parser.add_argument("--png", required=True, help="output figure")
+    parser.add_argument("--csv", required=True, help="output table")
+    parser.add_argument("--label", action="append", help="stage name, once per input")
+    parser.add_argument("--control-dt", type=float, default=CONTROL_DT_S, help="control step (s)")
+    args = parser.parse_args(argv)
+    rows = curve_rows(args.inputs, args.label, args.control_dt)
+    write_csv(rows, args.csv)
+    plot_curves(rows, args.png)
+    print(f"{len(rows)} rows -> {args.csv}, {args.png}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,59 @@
+"""TrackingEnv on CUDA (mjwarp): an env step never synchronises with the host.
+
+Checked two ways over steps with resets, pushes, recovery starts, sampler and curriculum updates:
+torch's CUDA sync debug mode set to ``error`` (any synchronising call raises) and
+`pgmt.hostsync.HostReads` (no op reads a tensor value back).
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from pgmt import robot
+from pgmt.envs import EnvConfig, RandomizationConfig, TrackingEnv
+from pgmt.envs.config import TerminationConfig
+from pgmt.hostsync import HostReads, no_cuda_sync
+from pgmt.motion.library import MotionLibrary
+from pgmt.terrain import TerrainConfig, generate_terrain
+
+pytestmark = [
+    pytest.mark.gpu,
+    pytest.mark.slow,
+    pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA"),
+]
+
+N = 512
+
+
+@pytest.mark.parametrize("stage", ["pretrain", "inject"])
+def test_cuda_env_step_has_no_host_sync(stage):
+    dev = torch.device("cuda")
+    terrain = generate_terrain(TerrainConfig(), seed=0) if stage == "inject" else None
+    cfg = EnvConfig(
+        num_envs=N, stage=stage, backend="mjwarp", device="cuda",
+        randomization=RandomizationConfig(push_interval_s=(0.04, 0.1)),
+        terminations=TerminationConfig(horizon_s=0.3),
+    )  # fmt: skip
+    from pgmt.envs.recovery import RecoveryPool, build_recovery_pool
+
+    cpu_pool = build_recovery_pool(num_worlds=32, rounds=1, duration_s=2.0)
+    pool = RecoveryPool(cpu_pool.qpos.to(dev), cpu_pool.qvel.to(dev))
+    env = TrackingEnv(cfg, MotionLibrary.from_config(device="cuda"), terrain=terrain,
+                      recovery_pool=pool)  # fmt: skip
+    assert env.sync_free
+    env.recovery.survival.fill_(1.0)
+    td = env.reset()
+    for _ in range(3):  # warm-up (lazy allocations, first kernel launches)
+        td["action"] = torch.zeros(N, robot.NUM_JOINTS, device=dev)
+        _, td = env.step_and_maybe_reset(td)
+    torch.cuda.synchronize()
+    with HostReads() as reads, no_cuda_sync(dev):
+        for _ in range(30):
+            td["action"] = 0.5 * torch.randn(N, robot.NUM_JOINTS, device=dev)
+            _, td = env.step_and_maybe_reset(td)
+    assert reads.count == 0, reads.report()
+    stats = env.episode_stats()
+    assert stats["episode/count"] >= N
+    assert stats["curriculum/recovery_fraction"] > 0.0
+    assert torch.isfinite(td["obs", "proprio"]).all()
