@@ -41,8 +41,8 @@ from pgmt.envs.recovery import RecoveryPool, RecoverySchedule
 from pgmt.envs.reference import ReferenceReader
 from pgmt.envs.rewards import RewardManager
 from pgmt.envs.state import TrackingState
-from pgmt.sim.base import concrete_device
 from pgmt.selection import is_mask, put, rows, take
+from pgmt.sim.base import concrete_device
 
 TERRAIN_FAMILIES = ("flat", "slopes", "stairs", "boxes", "rough")
 _NO_SPEC = -1
