@@ -124,14 +124,19 @@ def test_sync_free_step_reads_nothing_on_the_host(world, stage):
 
 def test_host_reads_detector_counts_what_syncs():
     x = torch.arange(6.0)
+    idx = torch.arange(1, 3)
     with HostReads() as reads:
         _ = x.sum() * 2  # no read
         bool((x > 2).any())
         x[x > 2]  # boolean indexing: nonzero
         float(x.max())
         x[x > 4] = 0.0  # boolean index_put
-        x[torch.tensor([1, 2])] = 1.0  # long index_put: no read
+        x[idx] = 1.0  # long index_put: no read
         torch.where(x > 1, x, 0.0)  # no read
-    assert reads.count == 4
-    assert {op for op, _ in reads.sites} == {"_local_scalar_dense", "index", "index_put_"}
+        torch.tensor([1.0, 2.0])  # from Python data: a host-to-device copy on a GPU
+    assert reads.count == 5
+    assert {op for op, _ in reads.sites} == {
+        "_local_scalar_dense", "index", "index_put_", "torch.tensor"
+    }  # fmt: skip
+    assert torch.tensor is not None and "built" not in torch.tensor.__name__  # restored
     assert all("test_envs_sync_free.py" in site for _, site in reads.sites)

@@ -107,3 +107,23 @@ def test_torchrun_two_cpu_ranks_train_one_iteration(tmp_path):
     assert seeds["world_size"] == 2 and seeds["rank_seeds"] == [0, 1]
     record = json.loads((tmp_path / "metrics.jsonl").read_text().splitlines()[-1])
     assert record["env_steps"] == 2 * 4 * 4  # both ranks' envs (4 envs x 4 steps each)
+
+
+@pytest.mark.slow
+def test_call_budget_resumes_but_cpu_stage_budget_ends_the_stage(tmp_path):
+    """``trainer.time_budget_s`` stops one invocation (rerun continues); ``cpu_budget_minutes``
+    finishes the stage."""
+    base = ["train=smoke", "iteration_cap=50", f"cache_dir={tmp_path / 'cache'}"]
+    run_dir = tmp_path / "chunked"
+    for expected in (1, 2):
+        cfg = _compose([*base, "trainer.time_budget_s=0.001"])
+        with pytest.raises(SystemExit) as stop:
+            run(cfg, run_dir)
+        assert stop.value.code == 0
+        assert not (run_dir / "stage_done.json").exists()
+        last = json.loads((run_dir / "metrics.jsonl").read_text().splitlines()[-1])
+        assert last["iteration"] == expected  # the second call resumed the first's checkpoint
+    cfg = _compose([*base, "cpu_budget_minutes=0.00001"])
+    run(cfg, tmp_path / "staged")
+    done = json.loads((tmp_path / "staged" / "stage_done.json").read_text())
+    assert done["reason"] == "budget" and done["iteration"] == 1

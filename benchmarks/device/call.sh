@@ -36,7 +36,8 @@ if [ "${TRAIN_S:-0}" -gt 0 ]; then
   echo "train rc=$?"; tail -25 "$OUT/train.log"
   # the run folder without old checkpoints (the latest one is enough to resume)
   keep=$(ls -1 $RUN/checkpoints/*.pt 2>/dev/null | sort -V | tail -1)
-  tar czf "$OUT/run.tgz" --exclude='*.pt' "$RUN" ${keep:+"$keep"}
+  tar czf "$OUT/run.tgz" $(find "$RUN" -path '*/checkpoints' -prune -o -type f -print) $keep
+  tar tzf "$OUT/run.tgz" | grep -c '\.pt$' | sed 's/^/checkpoints in run.tgz: /'
   ls -la "$OUT/run.tgz"
 fi
 tar czf "$OUT/warp-cache.tgz" -C .devkit warp-cache 2>/dev/null; ls -la "$OUT"

@@ -2,8 +2,9 @@
 
 `HostReads` is a dispatch mode that records every torch op that hands a tensor's values to
 Python or sizes an output by its data (``.item()``/``bool()``/``int()``, ``nonzero``, boolean
-indexing, ``unique``, ...). It works on any device, so a CPU run shows which calls of a code
-path would synchronise on CUDA. On CUDA, ``torch.cuda.set_sync_debug_mode("error")`` (used by
+indexing, ``unique``, ...), and every tensor built from Python data (``torch.tensor``,
+``torch.as_tensor``: on a GPU a host-to-device copy, which synchronises too). It works on any
+device, so a CPU run shows which calls of a code path would synchronise on CUDA. On CUDA, ``torch.cuda.set_sync_debug_mode("error")`` (used by
 `no_cuda_sync`) is the ground truth; this mode also names the Python line of each read.
 """
 
@@ -54,12 +55,33 @@ class HostReads(TorchDispatchMode):
         super().__init__()
         self.count = 0
         self.sites: Counter[tuple[str, str]] = Counter()
+        self._saved: dict[str, object] = {}
+
+    def _record(self, op: str) -> None:
+        self.count += 1
+        self.sites[(op, _caller())] += 1
+
+    def __enter__(self):
+        for name in ("tensor", "as_tensor"):
+            original = getattr(torch, name)
+            self._saved[name] = original
+
+            def built(*args, _original=original, _name=name, **kwargs):
+                self._record(f"torch.{_name}")
+                return _original(*args, **kwargs)
+
+            setattr(torch, name, built)
+        return super().__enter__()
+
+    def __exit__(self, *exc):
+        for name, original in self._saved.items():
+            setattr(torch, name, original)
+        return super().__exit__(*exc)
 
     def __torch_dispatch__(self, func, types, args=(), kwargs=None):
         name = func._schema.name.split("::")[-1]
         if name in HOST_READ_OPS or (name in MASK_INDEX_OPS and _has_bool_index(args)):
-            self.count += 1
-            self.sites[(name, _caller())] += 1
+            self._record(name)
         return func(*args, **(kwargs or {}))
 
     def report(self) -> str:

@@ -67,16 +67,22 @@ def resolve_hardware(cfg: RunConfig) -> RunConfig:
         # The physics threads share the cores with torch's: oversubscribed OpenMP barriers
         # made some PPO updates 20x slower on 2 cores; one torch thread keeps them steady.
         torch.set_num_threads(1)
-    budget = cfg.cpu_budget_minutes * 60.0 if (on_cpu and cfg.cpu_budget_minutes) else None
-    trainer = dataclasses.replace(cfg.trainer, time_budget_s=cfg.trainer.time_budget_s or budget)
+    budget = stage_budget_s(cfg, device)
     if on_cpu and budget and cfg.task == "train":
         log.info(
             "no GPU in use: training on the CPU (%s backend, %d envs) for at most %.1f min per "
             "stage (cpu_budget_minutes=%s; device=cuda for real training)",
             backend, num_envs, budget / 60, cfg.cpu_budget_minutes,
         )  # fmt: skip
-    cfg = dataclasses.replace(cfg, device=device, backend=backend, trainer=trainer)
+    cfg = dataclasses.replace(cfg, device=device, backend=backend)
     return with_num_envs(cfg, num_envs)
+
+
+def stage_budget_s(cfg: RunConfig, device: str) -> float | None:
+    """Wall-clock seconds after which a training stage counts as finished (CPU runs only)."""
+    if device == "cpu" and cfg.cpu_budget_minutes:
+        return cfg.cpu_budget_minutes * 60.0
+    return None
 
 
 def with_num_envs(cfg: RunConfig, num_envs: int) -> RunConfig:
@@ -188,9 +194,14 @@ def train_stage(
             "id": motions.set_id, "dataset": cfg.motion.dataset,
             "clips": list(motions.clip_names),
         }, indent=2) + "\n")  # fmt: skip
+    # trainer.time_budget_s bounds this invocation (a stop on it is resumed by rerunning);
+    # the CPU's stage budget ends the stage
+    call_budget, stage_budget = cfg.trainer.time_budget_s, stage_budget_s(cfg, cfg.device)
+    budgets = [b for b in (call_budget, stage_budget) if b]
     trainer_cfg = dataclasses.replace(
-        cfg.trainer, stage=stage, seed=cfg.seed, max_iterations=cfg.stage_iterations(stage)
-    )
+        cfg.trainer, stage=stage, seed=cfg.seed, max_iterations=cfg.stage_iterations(stage),
+        time_budget_s=min(budgets) if budgets else None,
+    )  # fmt: skip
     trainer = Trainer(env, policy.actor, policy.critic, cfg.ppo, trainer_cfg, run_dir, resolved,
                       model=policy, critic_head=policy.critic_head_module)  # fmt: skip
     resume_from = latest_checkpoint(run_dir)
@@ -220,7 +231,11 @@ def train_stage(
     reason = trainer.train()
     trainer.close()
     final = latest_checkpoint(run_dir)
-    if reason != "interrupted" and dist_info.is_main:
+    stage_over = reason == "done" or (
+        reason == "budget" and stage_budget is not None
+        and (call_budget is None or stage_budget <= call_budget)
+    )  # fmt: skip
+    if stage_over and dist_info.is_main:
         (run_dir / DONE_FILE).write_text(json.dumps({
             "stage": stage, "reason": reason, "iteration": trainer.iteration,
             "checkpoint": str(final),
@@ -228,6 +243,11 @@ def train_stage(
     if reason == "interrupted":
         raise SystemExit(f"interrupted: checkpoint saved in {run_dir}; rerun the same command "
                          f"with hydra.run.dir={run_dir} to resume")  # fmt: skip
+    if not stage_over:  # not an error: the next invocation continues from the checkpoint
+        log.warning("%s: trainer.time_budget_s=%s spent at iteration %d; rerun with "
+                    "hydra.run.dir=%s to continue", stage, call_budget, trainer.iteration,
+                    run_dir)  # fmt: skip
+        raise SystemExit(0)
     return final
 
 

@@ -23,6 +23,7 @@ class GroundGrid:
                 f"heights must be [H, W] with H, W >= 2, got {tuple(self.heights.shape)}"
             )
         self.origin = torch.as_tensor(origin_xy_w, dtype=torch.float32, device=device)  # [2]
+        self._patch_offsets: dict[tuple[float, float], Tensor] = {}
         self.resolution = float(resolution_m)
         self._flat = self.heights.reshape(-1)
 
@@ -54,9 +55,12 @@ class GroundGrid:
         """
         a, b = half_extent
         c, s = torch.cos(yaw), torch.sin(yaw)
-        offs = torch.tensor(
-            [[0.0, 0.0], [a, b], [a, -b], [-a, b], [-a, -b]], device=xy_w.device
-        )  # [5, 2] patch frame
+        offs = self._patch_offsets.get((a, b))
+        if offs is None:  # built once: a host-to-device copy per step would synchronise
+            offs = torch.tensor(
+                [[0.0, 0.0], [a, b], [a, -b], [-a, b], [-a, -b]], device=xy_w.device
+            )  # [5, 2] patch frame
+            self._patch_offsets[(a, b)] = offs
         ox = c.unsqueeze(-1) * offs[:, 0] - s.unsqueeze(-1) * offs[:, 1]  # [..., 5]
         oy = s.unsqueeze(-1) * offs[:, 0] + c.unsqueeze(-1) * offs[:, 1]
         pts = xy_w.unsqueeze(-2) + torch.stack((ox, oy), dim=-1)  # [..., 5, 2]

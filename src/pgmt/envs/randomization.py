@@ -46,7 +46,7 @@ def counter_hash(seed: Tensor, step: Tensor | int, purpose: int, num: int) -> Te
         raise TypeError(f"episode seeds must be int64, got {seed.dtype}")
     mix = (purpose * 0x85EBCA77 + 0x165667B1) & _M32
     if isinstance(step, int):
-        sh = hash32(torch.tensor((step * 0x9E3779B1 + mix) & _M32, device=seed.device))
+        sh = hash32(seed.new_full((), (step * 0x9E3779B1 + mix) & _M32))  # no host copy
     else:
         sh = hash32(step * 0x9E3779B1 + mix)
     key = hash32((seed ^ (seed >> 32)) ^ sh)  # [N]
