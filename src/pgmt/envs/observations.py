@@ -94,7 +94,7 @@ class HistoryBuffer:
 
     def push(self, frame: Tensor) -> None:
         """Append ``frame [N, D]`` as the newest entry, dropping the oldest."""
-        self.buf = torch.cat((self.buf[:, 1:], frame.unsqueeze(1)), dim=1)
+        self.buf.copy_(torch.cat((self.buf[:, 1:], frame.unsqueeze(1)), dim=1))
 
     def fill_ids(self, env_ids: Tensor, frame: Tensor) -> None:
         """Envs ``env_ids [M]`` get every slot equal to their row of ``frame [N, D]``."""
@@ -102,7 +102,7 @@ class HistoryBuffer:
 
     def fill(self, mask: Tensor, frame: Tensor) -> None:
         """Envs where ``mask [N]`` is set get every slot equal to ``frame [N, D]``."""
-        self.buf = torch.where(mask[:, None, None], frame.unsqueeze(1), self.buf)
+        self.buf.copy_(torch.where(mask[:, None, None], frame.unsqueeze(1), self.buf))
 
 
 def privileged_layout(num_bodies: int, num_joints: int = 29, num_families: int = 5) -> dict:

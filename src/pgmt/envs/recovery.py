@@ -96,13 +96,15 @@ class RecoverySchedule:
         count = d.sum()
         mean = (survival.clamp(0, 1) * d).sum() / count.clamp_min(1.0)
         a = self.cfg.ema
-        self.survival = torch.where(count > 0, (1 - a) * self.survival + a * mean, self.survival)
+        self.survival.copy_(
+            torch.where(count > 0, (1 - a) * self.survival + a * mean, self.survival)
+        )
 
     def state_dict(self) -> dict:
         return {"survival": float(self.survival)}
 
     def load_state_dict(self, state: dict) -> None:
-        self.survival = torch.full((), float(state["survival"]), device=self.survival.device)
+        self.survival.fill_(float(state["survival"]))
 
 
 def build_recovery_pool(

@@ -368,7 +368,7 @@ class TrackingEnv(EnvBase):
         action = tensordict.get("action")
         cfg = self.cfg
         # actuator delay: ring of the last D+1 actions, newest first
-        self.action_ring = torch.cat((action.unsqueeze(1), self.action_ring[:, :-1]), dim=1)
+        self.action_ring.copy_(torch.cat((action.unsqueeze(1), self.action_ring[:, :-1]), dim=1))
         idx = self.action_delay.view(-1, 1, 1).expand(-1, 1, action.shape[-1])
         applied = self.action_ring.gather(1, idx).squeeze(1)
         if (
@@ -383,7 +383,7 @@ class TrackingEnv(EnvBase):
         reward, _ = self.rewards.compute(state)
         reward = torch.nan_to_num(reward, nan=0.0, posinf=0.0, neginf=0.0)  # diverged worlds
         failing = tm.tracking_failure(state, cfg.terminations)
-        self.fail_count = tm.update_failure_count(self.fail_count, failing)
+        self.fail_count.copy_(tm.update_failure_count(self.fail_count, failing))
         in_grace = self.recovering & (self.step_count <= self.grace_steps)
         terminated = tm.failure_terminated(self.fail_count, self.term_delay) & ~in_grace
         terminated = terminated | ~torch.isfinite(state.anchor_pos_w).all(-1)
@@ -395,7 +395,7 @@ class TrackingEnv(EnvBase):
         self.episode_return += reward
 
         # carry per-step history into the next step
-        self.prev_action = action.clone()  # the caller may reuse its action buffer
+        self.prev_action.copy_(action)  # the caller may reuse its action buffer
         self._carry(state)
         sel = None
         if self.sync_free or bool(done.any()):
@@ -476,13 +476,12 @@ class TrackingEnv(EnvBase):
 
     def _carry(self, state: TrackingState) -> None:
         ee = self.layout.end_effectors
-        self.prev_anchor_lin_vel = state.body_lin_vel_w[:, self.layout.anchor]
-        self.prev_ee_vel = state.body_lin_vel_w[:, ee]
-        self.prev_ref_ee_vel = state.ref_body_lin_vel_w[:, ee]
+        self.prev_anchor_lin_vel.copy_(state.body_lin_vel_w[:, self.layout.anchor])
+        self.prev_ee_vel.copy_(state.body_lin_vel_w[:, ee])
+        self.prev_ref_ee_vel.copy_(state.ref_body_lin_vel_w[:, ee])
         switched = state.foot_contact != self.prev_contact
-        self.phase_time = torch.where(switched, torch.zeros_like(self.phase_time),
-                                      self.phase_time + self.dt)  # fmt: skip
-        self.prev_contact = state.foot_contact
+        self.phase_time.copy_(torch.where(switched, 0.0, self.phase_time + self.dt))
+        self.prev_contact.copy_(state.foot_contact)
 
     def _push(self, step: Tensor) -> None:
         """Velocity kicks where ``step [N]`` (the step being taken, 1-based) hits an env's push
@@ -523,7 +522,7 @@ class TrackingEnv(EnvBase):
             self.history.fill(reset_sel, proprio)
         elif reset_sel is not None:
             self.history.fill_ids(reset_sel, proprio)
-        history = self.history.buf
+        history = self.history.buf.clone()  # a snapshot: the buffer is updated in place
         ref = self._ref
         reference = ob.reference_frames(
             ref.fut_joint_pos - self._default_q, ref.fut_joint_vel, self._v_corr_h
@@ -647,7 +646,11 @@ class TrackingEnv(EnvBase):
         put(self.level, sel, level)
         if self.inject:
             put(self.term_delay, sel, tm.termination_delay(level, cfg.terminations))
-            self.relax_shift = self.relaxation.shifts(self.family, self.level)
+            for name, shift in self.relaxation.shifts(self.family, self.level).items():
+                if name in self.relax_shift:
+                    self.relax_shift[name].copy_(shift)
+                else:
+                    self.relax_shift[name] = shift.clone()
         else:
             put(self.term_delay, sel, cfg.terminations.delay_base_steps)
 
@@ -726,8 +729,9 @@ class TrackingEnv(EnvBase):
     # ---- diagnostics and checkpoints -------------------------------------------------------
     def episode_stats(self) -> dict[str, float]:
         """Statistics of the episodes finished since the last call (names of docs/interfaces.md)."""
-        s = {k: v.detach().cpu() for k, v in self._stats.items()}
-        self._stats = self._zero_stats()
+        s = {k: v.detach().to("cpu", copy=True) for k, v in self._stats.items()}
+        for v in self._stats.values():
+            v.zero_()
         c = float(s["count"])
         out: dict[str, float] = {}
         if c > 0:

@@ -121,7 +121,7 @@ class ElevationMap:
         self._buf = torch.zeros(n, self._depth, s, s, device=self.device)  # ring of corrupted maps
         self._buf_valid = torch.ones(n, self._depth, s, s, dtype=torch.bool, device=self.device)
         self._fresh = torch.ones(n, dtype=torch.bool, device=self.device)
-        self._ptr = 0
+        self._ptr = torch.zeros((), dtype=torch.long, device=self.device)  # ring write slot
         self.valid = torch.ones(n, s, s, dtype=torch.bool, device=self.device)  # of the last sample
         self.reset(torch.arange(n, device=self.device))
 
@@ -193,17 +193,17 @@ class ElevationMap:
         # ring buffer: write this frame; fresh episodes see it in every slot (no stale maps)
         slot = self._ptr % self._depth
         fresh = self._fresh[:, None, None, None]
-        self._buf = torch.where(fresh, m[:, None].expand_as(self._buf), self._buf)
-        self._buf_valid = torch.where(
-            fresh, valid[:, None].expand_as(self._buf_valid), self._buf_valid
+        self._buf.copy_(torch.where(fresh, m[:, None].expand_as(self._buf), self._buf))
+        self._buf_valid.copy_(
+            torch.where(fresh, valid[:, None].expand_as(self._buf_valid), self._buf_valid)
         )
-        self._buf[:, slot] = m
-        self._buf_valid[:, slot] = valid
+        self._buf.index_copy_(1, slot.view(1), m.unsqueeze(1))
+        self._buf_valid.index_copy_(1, slot.view(1), valid.unsqueeze(1))
         self._fresh.zero_()
         read = (slot - self.delay_frames) % self._depth  # [N]
         ar = torch.arange(n, device=self.device)
         out = self._buf[ar, read]
-        self.valid = self._buf_valid[ar, read]
+        self.valid.copy_(self._buf_valid[ar, read])
         self._ptr += 1
         self.frame += 1
         return out
