@@ -111,6 +111,8 @@ def test_sync_free_step_reads_nothing_on_the_host(world, stage):
     env.sim.check_mask_values = False  # as on a GPU (the CPU default also checks mask values)
     td = env.reset()
     gen = torch.Generator().manual_seed(2)
+    td["action"] = torch.zeros(N, robot.NUM_JOINTS)
+    _, td = env.step_and_maybe_reset(td)  # lazily built constants are made once, here
     with HostReads() as reads:
         for _ in range(30):  # 0.3 s horizon: every env resets at least once
             td["action"] = 0.6 * torch.randn(N, robot.NUM_JOINTS, generator=gen)

@@ -7,6 +7,7 @@ import math
 import torch
 from torch import Tensor
 
+from pgmt import categorical
 from pgmt.motion.config import SamplerConfig
 
 
@@ -92,7 +93,7 @@ class AdaptiveSampler:
     def sample(self, n: int, generator: torch.Generator | None = None) -> tuple[Tensor, Tensor]:
         """Draw ``n`` start states: ``(clip_ids [n] long, start_frames [n] long)``."""
         p = self.probabilities()
-        bins = torch.multinomial(p, n, replacement=True, generator=generator)
+        bins = categorical.draw(p, n, generator=generator)
         u = torch.rand(n, device=self.device, generator=generator)
         offset = (u * self.bin_len[bins]).long().clamp_max(self.bin_len[bins] - 1)
         return self.bin_clip[bins], self.bin_start[bins] + offset

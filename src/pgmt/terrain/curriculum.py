@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from pgmt import categorical
 from pgmt.selection import is_mask, put, rows, take
 from pgmt.terrain.config import FAMILIES, CurriculumConfig
 from pgmt.terrain.generator import Terrain
@@ -79,7 +80,7 @@ class TerrainCurriculum:
 
     # --- sampling helpers -------------------------------------------------------------------
     def _draw_family(self, m: int, weights: Tensor) -> Tensor:
-        return torch.multinomial(weights, 1, generator=self._gen).view(m)
+        return categorical.draw(weights, m, generator=self._gen)
 
     def _pick_columns(self, sel: Tensor) -> None:
         f = take(self.family, sel)
