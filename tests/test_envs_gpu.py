@@ -26,12 +26,13 @@ pytestmark = [
 N = 512
 
 
+@pytest.mark.parametrize("graphs", [False, True])
 @pytest.mark.parametrize("stage", ["pretrain", "inject"])
-def test_cuda_env_step_has_no_host_sync(stage):
+def test_cuda_env_step_has_no_host_sync(stage, graphs):
     dev = torch.device("cuda")
     terrain = generate_terrain(TerrainConfig(), seed=0) if stage == "inject" else None
     cfg = EnvConfig(
-        num_envs=N, stage=stage, backend="mjwarp", device="cuda",
+        num_envs=N, stage=stage, backend="mjwarp", device="cuda", cuda_graphs=graphs,
         randomization=RandomizationConfig(push_interval_s=(0.04, 0.1)),
         terminations=TerminationConfig(horizon_s=0.3),
     )  # fmt: skip
@@ -53,7 +54,49 @@ def test_cuda_env_step_has_no_host_sync(stage):
             td["action"] = 0.5 * torch.randn(N, robot.NUM_JOINTS, device=dev)
             _, td = env.step_and_maybe_reset(td)
     assert reads.count == 0, reads.report()
+    assert (env._graphs is not None) == graphs
     stats = env.episode_stats()
     assert stats["episode/count"] >= N
     assert stats["curriculum/recovery_fraction"] > 0.0
     assert torch.isfinite(td["obs", "proprio"]).all()
+
+
+def _specs(env: TrackingEnv, ids: torch.Tensor, round_: int) -> None:
+    clips = ids % env.motions.num_clips
+    env.set_episode_specs(ids, clips, (3 * ids + round_) % 50, 1000 * round_ + ids)
+
+
+def test_cuda_graph_step_equals_the_eager_step():
+    """Every episode fixed by a spec (no generator draw matters): the graph-replayed step gives
+    the eager step's rollout, resets included."""
+    dev = torch.device("cuda")
+    n = 64
+    lib = MotionLibrary.from_config(device="cuda")
+    envs = []
+    for graphs in (False, True):
+        cfg = EnvConfig(num_envs=n, backend="mjwarp", device="cuda", cuda_graphs=graphs,
+                        terminations=TerminationConfig(horizon_s=0.3))  # fmt: skip
+        envs.append(TrackingEnv(cfg, lib))
+    gen = torch.Generator(device="cuda").manual_seed(3)
+    actions = 0.5 * torch.randn(40, n, robot.NUM_JOINTS, device=dev, generator=gen)
+    ids = torch.arange(n, device=dev)
+    rollouts = []
+    for env in envs:
+        _specs(env, ids, 0)
+        td = env.reset()
+        outs = []
+        for t in range(40):
+            _specs(env, ids, t + 1)
+            td["action"] = actions[t]
+            out, td = env.step_and_maybe_reset(td)
+            outs.append(out)
+        rollouts.append(torch.stack(outs))
+    eager, graphed = rollouts
+    assert envs[1]._graphs is not None
+    assert eager["next", "done"].sum() >= n
+    assert torch.equal(graphed["next", "done"], eager["next", "done"])
+    torch.testing.assert_close(graphed["next", "reward"], eager["next", "reward"],
+                               rtol=0, atol=1e-3)  # fmt: skip
+    for key in ("proprio", "privileged", "reference"):
+        torch.testing.assert_close(graphed["next", "obs", key], eager["next", "obs", key],
+                                   rtol=0, atol=1e-3, equal_nan=True, msg=key)  # fmt: skip

@@ -222,6 +222,10 @@ class EnvConfig:
     """Base seed of training episode seeds, samplers and curricula."""
     adaptive_sampling: bool = True
     """Sample clips/start frames by failure (``AdaptiveSampler``); else uniform."""
+    cuda_graphs: bool = False
+    """On CUDA, capture the step's observation/reward/reset work in CUDA graphs around the
+    physics graph (the env's host overhead is otherwise ~1,000 kernel launches per step).
+    Off until checked on a GPU (``tests/test_envs_gpu.py``)."""
     rewards: RewardConfig = field(default_factory=RewardConfig)
     relaxation: RelaxationConfig = field(default_factory=RelaxationConfig)
     position_correction: PositionCorrectionConfig = field(default_factory=PositionCorrectionConfig)

@@ -219,10 +219,12 @@ class TrackingEnv(EnvBase):
         self._priv = ob.privileged_layout(robot.NUM_BODIES)
         self._all_ids = torch.arange(n, device=device)
         self._family_ids = torch.arange(len(TERRAIN_FAMILIES), device=device)
+        self._graphs: dict | None = None  # CUDA graphs of the sync-free step's segments
         self.sync_free = self.device.type != "cpu"
         """Resets and pushes by masks over all envs (no host reads; the default off the CPU)
         instead of by the indices of the envs concerned (cheaper where host reads are free)."""
         self._make_specs()
+        self._io = self._io_buffers()
 
     def __setattr__(self, name: str, value) -> None:
         # EnvBase is an nn.Module, whose __setattr__ costs ~10 µs; rebinding a plain attribute
@@ -366,6 +368,24 @@ class TrackingEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action")
+        if self.sync_free:
+            return self._step_sync_free(action)
+        self.sim.step(self._pre_physics(action))
+        reward, terminated, truncated, done, state = self._post_physics(action)
+        sel = None
+        if bool(done.any()):
+            self._record_finished(done, terminated, truncated)
+            sel = self._reset_envs(done)
+            state = self._read_state()
+        out = self._observe(state, reset_sel=sel)
+        out.update({
+            "reward": reward, "done": done.unsqueeze(-1), "terminated": terminated.unsqueeze(-1),
+            "truncated": truncated.unsqueeze(-1),
+        })  # fmt: skip
+        return out
+
+    def _pre_physics(self, action: Tensor) -> Tensor:
+        """Actuator delay and pushes; returns the PD targets ``[N, 29]`` of this step."""
         cfg = self.cfg
         # actuator delay: ring of the last D+1 actions, newest first
         self.action_ring.copy_(torch.cat((action.unsqueeze(1), self.action_ring[:, :-1]), dim=1))
@@ -376,9 +396,12 @@ class TrackingEnv(EnvBase):
             and cfg.randomization.push_vel_xy + cfg.randomization.push_vel_z > 0
         ):
             self._push(self.step_count + 1)
-        self.sim.step(self._default_q + self._action_scale * applied)
-        self.step_count += 1
+        return self._default_q + self._action_scale * applied
 
+    def _post_physics(self, action: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, TrackingState]:
+        """After the physics: rewards ``[N, G]``, terminated/truncated/done ``[N]``, the state."""
+        cfg = self.cfg
+        self.step_count += 1
         state = self._read_state(action=action)
         reward, _ = self.rewards.compute(state)
         reward = torch.nan_to_num(reward, nan=0.0, posinf=0.0, neginf=0.0)  # diverged worlds
@@ -393,21 +416,115 @@ class TrackingEnv(EnvBase):
         truncated = truncated & ~terminated
         done = terminated | truncated
         self.episode_return += reward
-
         # carry per-step history into the next step
         self.prev_action.copy_(action)  # the caller may reuse its action buffer
         self._carry(state)
-        sel = None
-        if self.sync_free or bool(done.any()):
-            self._record_finished(done, terminated, truncated)
-            sel = self._reset_envs(done)
-            state = self._read_state()
-        out = self._observe(state, reset_sel=sel)
-        out.update({
-            "reward": reward, "done": done.unsqueeze(-1), "terminated": terminated.unsqueeze(-1),
-            "truncated": truncated.unsqueeze(-1),
-        })  # fmt: skip
+        return reward, terminated, truncated, done, state
+
+    # ---- the sync-free step: three segments around the physics and the sim reset ------------
+    def _io_buffers(self) -> dict[str, Tensor]:
+        """Fixed tensors the segments read and write (the CUDA graphs' inputs and outputs)."""
+        n, dev = self.cfg.num_envs, self.device
+        f32, b = dict(dtype=torch.float32, device=dev), dict(dtype=torch.bool, device=dev)
+        io = {
+            "action": torch.zeros(n, robot.NUM_JOINTS, **f32),
+            "targets": torch.zeros(n, robot.NUM_JOINTS, **f32),
+            "reward": torch.zeros(n, len(self.reward_groups), **f32),
+            "terminated": torch.zeros(n, **b), "truncated": torch.zeros(n, **b),
+            "done": torch.zeros(n, **b),
+            "reset_qpos": torch.zeros(n, 36, **f32), "reset_qvel": torch.zeros(n, 35, **f32),
+        }  # fmt: skip
+        for key, spec in self.observation_spec["obs"].items():
+            io[f"obs.{key}"] = torch.zeros(spec.shape, dtype=spec.dtype, device=dev)
+        return io
+
+    def _segment_pre(self) -> None:
+        io = self._io
+        io["targets"].copy_(self._pre_physics(io["action"]))
+
+    def _segment_post(self) -> None:
+        io = self._io
+        reward, terminated, truncated, done, _ = self._post_physics(io["action"])
+        self._record_finished(done, terminated, truncated)
+        qpos, qvel = self._start_episodes(done)
+        for key, value in (("reward", reward), ("terminated", terminated),
+                           ("truncated", truncated), ("done", done), ("reset_qpos", qpos),
+                           ("reset_qvel", qvel)):  # fmt: skip
+            io[key].copy_(value)
+
+    def _segment_observe(self) -> None:
+        io = self._io
+        self._finish_episodes(io["done"])
+        obs = self._observations(self._read_state(), reset_sel=io["done"])
+        for key, value in obs.items():
+            io[f"obs.{key}"].copy_(value)
+
+    def _step_sync_free(self, action: Tensor) -> TensorDict:
+        """Masks over all envs, no host read. With ``cfg.cuda_graphs`` on CUDA the segments are
+        captured at the first step (run eagerly that once) and replayed after."""
+        io = self._io
+        io["action"].copy_(action)
+        graphs = self._graphs
+        capture = graphs is None and self.cfg.cuda_graphs and self.device.type == "cuda"
+        if capture:  # the first step runs eagerly on a side stream, as capture requires
+            side = torch.cuda.Stream(self.device)
+            side.wait_stream(torch.cuda.current_stream(self.device))
+            with torch.cuda.stream(side):
+                self._run_segments(None)
+            torch.cuda.current_stream(self.device).wait_stream(side)
+        else:
+            self._run_segments(graphs)
+        out = TensorDict(
+            {
+                "obs": TensorDict({k[4:]: v.clone() for k, v in io.items() if k[:4] == "obs."},
+                                  batch_size=io["done"].shape, device=self.device),
+                "reward": io["reward"].clone(),
+                "done": io["done"].unsqueeze(-1).clone(),
+                "terminated": io["terminated"].unsqueeze(-1).clone(),
+                "truncated": io["truncated"].unsqueeze(-1).clone(),
+            },
+            batch_size=io["done"].shape, device=self.device,
+        )  # fmt: skip
+        if capture:
+            self._graphs = self._capture_segments()
         return out
+
+    def _run_segments(self, graphs: dict | None) -> None:
+        io = self._io
+        run = (lambda name: graphs[name].replay()) if graphs else (
+            lambda name: getattr(self, f"_segment_{name}")()
+        )  # fmt: skip
+        run("pre")
+        self.sim.step(io["targets"])
+        run("post")
+        self.sim.reset(io["done"], io["reset_qpos"], io["reset_qvel"])
+        run("observe")
+
+    def _capture_segments(self) -> dict:
+        """One CUDA graph per segment, sharing a memory pool; the env's random generators are
+        registered so that every replay draws fresh numbers."""
+        generators = [self._gen]
+        if self.curriculum is not None and hasattr(self.curriculum, "_gen"):
+            generators.append(self.curriculum._gen)
+        pool = torch.cuda.graph_pool_handle()
+        graphs = {}
+        torch.cuda.synchronize(self.device)
+        for name in ("pre", "post", "observe"):
+            graph = torch.cuda.CUDAGraph()
+            register = getattr(graph, "register_generator_state", None)
+            if register is None:
+                raise RuntimeError(
+                    "EnvConfig.cuda_graphs needs torch.cuda.CUDAGraph.register_generator_state "
+                    f"(torch >= 2.5); this torch is {torch.__version__}: set env.cuda_graphs=false"
+                )
+            for gen in generators:
+                register(gen)
+            self.sim.clear_readouts()  # read-outs are recomputed inside the graph
+            with torch.cuda.graph(graph, pool=pool):
+                getattr(self, f"_segment_{name}")()
+            graphs[name] = graph
+        self.sim.clear_readouts()
+        return graphs
 
     # ---- reading the world -----------------------------------------------------------------
     def _frames(self) -> Tensor:
@@ -506,6 +623,16 @@ class TrackingEnv(EnvBase):
         self, state: TrackingState, reset_sel: Tensor | None, push_history: bool = True
     ) -> TensorDict:
         n = self.cfg.num_envs
+        obs = self._observations(state, reset_sel, push_history)
+        return TensorDict(
+            {"obs": TensorDict(obs, batch_size=[n], device=self.device)},
+            batch_size=[n], device=self.device,
+        )  # fmt: skip
+
+    def _observations(
+        self, state: TrackingState, reset_sel: Tensor | None, push_history: bool = True
+    ) -> dict[str, Tensor]:
+        n = self.cfg.num_envs
         rot = R.quat_to_matrix(state.anchor_quat_w)  # [N, 3, 3]
         anchor_ori = ob.anchor_ori_6d_from_matrices(rot, self._ref.root_rot_w)
         o_clean = torch.cat(
@@ -541,10 +668,7 @@ class TrackingEnv(EnvBase):
         # the other envs' history; the reset envs' slots already all hold o_t)
         if push_history:
             self.history.push(proprio)
-        return TensorDict(
-            {"obs": TensorDict(obs, batch_size=[n], device=self.device)},
-            batch_size=[n], device=self.device,
-        )  # fmt: skip
+        return obs
 
     # ---- episode bookkeeping ---------------------------------------------------------------
     def _zero_stats(self) -> dict[str, Tensor]:
@@ -590,12 +714,19 @@ class TrackingEnv(EnvBase):
         and only the masked ones are kept (no host read); otherwise it is ``mask``'s indices
         ``[M]``. Either way the same per-episode arithmetic runs on the selected rows.
         """
-        if self.sync_free:
-            sel, ids = mask, self._all_ids
-        else:
-            sel = ids = mask.nonzero().squeeze(-1)
-            if sel.numel() == 0:
-                return sel
+        sel = mask if self.sync_free else mask.nonzero().squeeze(-1)
+        if not self.sync_free and sel.numel() == 0:
+            return sel
+        qpos, qvel = self._start_episodes(sel)
+        self.sim.reset(sel, qpos, qvel)
+        self._finish_episodes(sel)
+        return sel
+
+    def _start_episodes(self, sel: Tensor) -> tuple[Tensor, Tensor]:
+        """Draw the new episodes of selection ``sel`` (`pgmt.selection`): clip, start, tile,
+        randomised dynamics (written to the sim); returns their first state ``(qpos, qvel)``
+        for `BatchedSim.reset`."""
+        ids = self._all_ids if is_mask(sel) else sel
         m = rows(sel)
         cfg, dev = self.cfg, self.device
         pending = take(self._pending, sel).clone()  # [·, 5]
@@ -706,17 +837,19 @@ class TrackingEnv(EnvBase):
             take(self.friction, sel),
         ))  # fmt: skip
         s = self._stats
-        chosen = mask if self.sync_free else None
+        chosen = sel if is_mask(sel) else None
         s["starts"] += m if chosen is None else chosen.sum()
         s["recovery_starts"] += (rec if chosen is None else rec & chosen).sum()
-        self.sim.reset(sel, qpos, qvel)
+        return qpos, qvel
 
-        # per-episode buffers
+    def _finish_episodes(self, sel: Tensor) -> None:
+        """Per-episode buffers of selection ``sel`` after the sim reset them."""
+        ref = self.reference.read_frame(take(self.clip_id, sel), take(self.start_frame, sel))
         for buf in (self.action_ring, self.prev_action, self.episode_return, self.phase_time):
             put(buf, sel, 0.0)
         put(self.fail_count, sel, 0)
         if self.elevation is not None:
-            self.elevation.reset(sel, episode_ids=seed)
+            self.elevation.reset(sel, episode_ids=take(self.episode_seed, sel))
         body_lin_vel_w = take(self.sim.body_lin_vel_w, sel)
         ee = self.layout.end_effectors
         put(self.prev_anchor_lin_vel, sel, body_lin_vel_w[:, self.layout.anchor])
@@ -724,7 +857,6 @@ class TrackingEnv(EnvBase):
         put(self.prev_ref_ee_vel, sel, ref.body_lin_vel_w[:, ee])
         # a reset world has no contact forces until it steps: its reference's contacts stand in
         put(self.prev_contact, sel, ref.contacts.bool())
-        return sel
 
     # ---- diagnostics and checkpoints -------------------------------------------------------
     def episode_stats(self) -> dict[str, float]:
@@ -740,9 +872,10 @@ class TrackingEnv(EnvBase):
             out["episode/failure_rate"] = float(s["failures"]) / c
             for g, name in enumerate(self.reward_groups):
                 out[f"episode/return/{name}"] = float(s["returns"][g]) / c
-        else:
+        else:  # the same keys either way (distributed ranks average them key by key)
             out["episode/length_mean"] = math.nan
             out["episode/timeout_rate"] = math.nan
+            out["episode/failure_rate"] = math.nan
             for name in self.reward_groups:
                 out[f"episode/return/{name}"] = math.nan
         out["episode/count"] = c

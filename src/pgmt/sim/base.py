@@ -459,6 +459,11 @@ class BatchedSim(ABC):
         self._model_changed()
 
     # ------------------------------------------------------------------ read-outs
+    def clear_readouts(self) -> None:
+        """Forget memoised read-outs (they are recomputed on the next access); e.g. before a
+        CUDA graph capture, so that the graph computes them itself."""
+        self._cache.clear()
+
     def _cached(self, key: str, fn) -> Tensor:
         out = self._cache.get(key)
         if out is None:
