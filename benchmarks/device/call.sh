@@ -21,10 +21,11 @@ if [ -n "${TESTS:-}" ]; then
 fi
 for b in ${BENCH:-}; do
   case $b in
-    env) for n in 1024 8192; do
+    env|env-graphs) flag=""; [ $b = env-graphs ] && flag=--cuda-graphs
+         for n in ${BENCH_WORLDS:-1024 8192}; do
            timeout 200 python -m pgmt.bench env --device cuda --backend mjwarp --worlds $n \
-             --steps 50 --repeats 3 --json
-         done > "$OUT/bench_env.jsonl" 2>&1; tail -c 2000 "$OUT/bench_env.jsonl" ;;
+             --steps 50 --repeats 3 --json $flag
+         done > "$OUT/bench_$b.jsonl" 2>&1; grep '^{' "$OUT/bench_$b.jsonl" | cut -c1-600 ;;
     scale-*) timeout 400 python -m pgmt.bench scale --scenes "${b#scale-}" \
                --out "$OUT/bench_${b}.md" > "$OUT/bench_${b}.log" 2>&1; tail -30 "$OUT/bench_${b}.log" ;;
   esac

@@ -33,6 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gain-scale", type=float, default=8.0,
                         help="PD gain factor on both sides (8: the G1 stands at zero action)")  # fmt: skip
     parser.add_argument("--no-randomization", action="store_true")
+    parser.add_argument("--cuda-graphs", action="store_true",
+                        help="capture the env step in CUDA graphs (EnvConfig.cuda_graphs)")  # fmt: skip
     parser.add_argument("--motions", choices=("synthetic", "builtin"), default="synthetic",
                         help="two 2-min synthetic clips (few resets) or the built-in set "
                         "(5-9 s clips: an auto-reset every few seconds per env)")  # fmt: skip
@@ -73,6 +75,7 @@ def build_env_and_raw(
     motions,
     *,
     randomization: bool = True,
+    cuda_graphs: bool = False,
     nthread: int = 1,
     terrain=None,
 ):
@@ -84,7 +87,7 @@ def build_env_and_raw(
     opts = {"nthread": nthread} if backend == "mujoco" else {}
     rz = RandomizationConfig(enabled=randomization)
     cfg = EnvConfig(num_envs=worlds, stage=stage, backend=backend, device=device,
-                    randomization=rz)  # fmt: skip
+                    randomization=rz, cuda_graphs=cuda_graphs)  # fmt: skip
     model = build_scene(terrain)
     env = TrackingEnv(cfg, motions, sim=make_sim(backend, model, worlds, device=device, **opts),
                       terrain=terrain)  # fmt: skip
@@ -194,6 +197,7 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
     motions = bench_motions(args.motions, args.device)
     env, raw = build_env_and_raw(args.stage, n, args.backend, args.device, motions,
                                  randomization=not args.no_randomization,
+                                 cuda_graphs=args.cuda_graphs,
                                  nthread=args.nthread, terrain=terrain)  # fmt: skip
     t = time_env_and_raw(env, raw, steps=args.steps, repeats=args.repeats, warmup=args.warmup,
                          gain_scale=args.gain_scale)  # fmt: skip
@@ -209,6 +213,7 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
         "repeats": args.repeats,
         "gain_scale": args.gain_scale,
         "randomization": not args.no_randomization,
+        "cuda_graphs": args.cuda_graphs,
         "motions": args.motions,
         "env_steps_per_s": n * args.steps / te,
         "sim_env_steps_per_s": n * args.steps / tr,
