@@ -174,14 +174,20 @@ def test_first_minibatch_ratio_is_one_with_normalised_observations(tmp_path):
     assert trainer.normalizer.count(("obs", "proprio")) > 0
     data = next(trainer._collector_iter)
     assert not torch.allclose(data["action"], data["loc"])  # the collector samples actions
-    batch = trainer._normalized(data)
-    trainer.ppo.compute_advantage(batch)
-    out = trainer.ppo.loss(batch.reshape(-1))
+    batch = data.copy()
+    trainer.ppo.compute_advantage(batch)  # the PPO update normalises chunks itself
+    ppo = trainer.ppo
+    out = ppo.loss(ppo.input_transform(batch.reshape(-1)))  # what an update minibatch sees
     torch.testing.assert_close(out["mean_ratio"], torch.tensor(1.0))
     assert out["clip_fraction"] == 0
-    raw = data.copy().update(batch.select("advantage", "value_target", "state_value"))
-    out_raw = trainer.ppo.loss(raw.reshape(-1))  # un-normalised inputs: a different policy
+    out_raw = ppo.loss(batch.reshape(-1))  # un-normalised inputs: a different policy
     assert (out_raw["mean_ratio"] - 1.0).abs() > 1e-3
+    # the values for GAE came from normalised inputs as well
+    normalised = ppo.input_transform(batch.reshape(-1))
+    torch.testing.assert_close(
+        batch.get("state_value").reshape(-1, batch.get("state_value").shape[-1]),
+        trainer.critic(normalised.select(*trainer.critic.in_keys)).get("state_value"),
+    )
 
 
 def test_rejects_critic_width_that_matches_no_mode():

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import torch
 from tensordict import TensorDictBase
@@ -36,13 +36,28 @@ def _finite_rows(td: TensorDictBase, keys: Sequence, batch_dims: int) -> torch.T
 
 
 @torch.no_grad()
-def _values(critic: TensorDictModuleBase, td: TensorDictBase, chunk: int) -> torch.Tensor:
-    """Critic output ``[M, V]`` over a flat ``[M]`` tensordict, evaluated in chunks."""
+def _values(
+    critic: TensorDictModuleBase,
+    td: TensorDictBase,
+    chunk: int,
+    transform: Callable[[TensorDictBase], TensorDictBase],
+) -> torch.Tensor:
+    """Critic output ``[M, V]`` over a flat ``[M]`` tensordict, evaluated in chunks (each
+    chunk's inputs through ``transform`` first)."""
     inputs = td.select(*critic.in_keys)
     outs = [
-        critic(inputs[i : i + chunk].copy()).get(VALUE_KEY) for i in range(0, td.numel(), chunk)
+        critic(transform(inputs[i : i + chunk].copy())).get(VALUE_KEY)
+        for i in range(0, td.numel(), chunk)
     ]
     return torch.cat(outs, 0)
+
+
+def _identity(td: TensorDictBase) -> TensorDictBase:
+    return td
+
+
+def _zero_nan(td: TensorDictBase) -> TensorDictBase:
+    return td.apply(lambda x: torch.nan_to_num(x, nan=0.0) if x.is_floating_point() else x)
 
 
 class PPOUpdate:
@@ -60,6 +75,8 @@ class PPOUpdate:
             runs the encoder once per minibatch (inside the actor's call; the head reads its
             fresh, differentiable outputs) instead of twice; same gradients. ``critic`` (the
             full critic) still computes the values for GAE.
+        input_transform: applied to every chunk the critic reads and every minibatch the loss
+            reads (e.g. observation normalisation), so the rollout is never copied whole.
     """
 
     def __init__(
@@ -71,8 +88,10 @@ class PPOUpdate:
         num_value_heads: int,
         generator: torch.Generator | None = None,
         critic_head: TensorDictModuleBase | None = None,
+        input_transform: Callable[[TensorDictBase], TensorDictBase] | None = None,
     ) -> None:
         groups = tuple(reward_groups)
+        self.input_transform = input_transform or _identity
         if num_value_heads not in (1, len(groups)):
             raise ValueError(
                 f"critic has {num_value_heads} value heads but the env has {len(groups)} reward "
@@ -132,7 +151,8 @@ class PPOUpdate:
     def compute_advantage(self, batch: TensorDictBase) -> dict[str, float]:
         """Write ``"state_value"``, ``"advantage"`` ``[N, T, 1]`` and ``"value_target"``.
 
-        ``batch`` is the normalised ``[N, T]`` rollout (root and ``"next"`` observations).
+        ``batch`` is the ``[N, T]`` rollout (root and ``"next"`` observations), as the
+        collector stored it (``input_transform`` normalises each chunk).
         Returns the explained variance of the values w.r.t. the targets (mean over heads).
         """
         if batch.batch_dims != 2:
@@ -148,11 +168,14 @@ class PPOUpdate:
         next_td = batch.get("next")
         in_keys = self.critic.in_keys
         next_valid = _finite_rows(next_td, in_keys, 2)  # [N, T]
-        next_in = next_td.select(*in_keys).apply(
-            lambda x: torch.nan_to_num(x, nan=0.0) if x.is_floating_point() else x
-        )
-        value = _values(self.critic, batch.reshape(-1), chunk).reshape(n, t, -1)
-        next_value = _values(self.critic, next_in.reshape(-1), chunk).reshape(n, t, -1)
+        transform = self.input_transform
+
+        def next_transform(td: TensorDictBase) -> TensorDictBase:
+            return transform(_zero_nan(td))  # auto-reset NaN rows (bootstrapped from value)
+
+        value = _values(self.critic, batch.reshape(-1), chunk, transform).reshape(n, t, -1)
+        next_value = _values(self.critic, next_td.reshape(-1), chunk, next_transform)
+        next_value = next_value.reshape(n, t, -1)
         next_value = bootstrap_next_value(next_value, value, next_valid)
         if not self.split:
             reward = reward.sum(-1, keepdim=True)  # [N, T, 1] aggregate return
@@ -204,7 +227,7 @@ class PPOUpdate:
         for _ in range(self.cfg.num_epochs):
             perm = torch.randperm(m, generator=self.generator).to(flat.device)
             for i in range(self.cfg.num_minibatches):
-                out = self.loss(flat[perm[i * size : (i + 1) * size]])
+                out = self.loss(self.input_transform(flat[perm[i * size : (i + 1) * size]]))
                 # k3 estimator of KL(old || new): mean(r - 1 - log r) = mean_ratio - 1 + kl_approx
                 kl = all_reduce_mean((out["mean_ratio"] - 1.0 + out["kl_approx"]).detach())
                 kl_value = kl.item()

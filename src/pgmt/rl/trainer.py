@@ -169,6 +169,7 @@ class Trainer:
             num_values,
             generator=torch.Generator().manual_seed(self.seed),
             critic_head=critic_head,
+            input_transform=None if self.normalizer is None else self.normalizer.normalize,
         )
         self.tracker = EpisodeTracker(env.batch_size[0], groups, self.device)
         self.iteration = 0
@@ -311,13 +312,6 @@ class Trainer:
         return state
 
     # ------------------------------------------------------------------ loop
-    def _normalized(self, data: TensorDictBase) -> TensorDictBase:
-        if self.normalizer is None:
-            return data.copy()
-        batch = self.normalizer.normalize(data)
-        batch.set("next", self.normalizer.normalize(data.get("next")))
-        return batch
-
     def _env_stats(self) -> dict[str, float]:
         stats_fn = getattr(self.env, "episode_stats", None)
         if stats_fn is None:
@@ -345,7 +339,9 @@ class Trainer:
             )
         t_collect = time.perf_counter() - t0
         metrics: dict[str, Any] = dict(self.tracker.consume(data))
-        batch = self._normalized(data)
+        # PPO normalises each chunk and minibatch itself (no normalised copy of the rollout);
+        # the statistics move only after the update, as the collector acted with them
+        batch = data.copy()
         metrics.update(self.ppo.compute_advantage(batch))
         metrics.update(self.ppo.update(batch))
         if self.normalizer is not None:
