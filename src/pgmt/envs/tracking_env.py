@@ -416,6 +416,9 @@ class TrackingEnv(EnvBase):
         truncated = truncated & ~terminated
         done = terminated | truncated
         self.episode_return += reward
+        if self.sampler is not None:  # once per step, as its failure memory is in steps
+            failed = terminated & (self._spec_episode == 0)  # spec episodes don't move it
+            self.sampler.record(self.clip_id, self._frames(), failed)
         # carry per-step history into the next step
         self.prev_action.copy_(action)  # the caller may reuse its action buffer
         self._carry(state)
@@ -691,14 +694,7 @@ class TrackingEnv(EnvBase):
         # (time-out or clip end), else the share of the horizon they lasted
         frac = self.step_count.to(torch.float32) / self.horizon_steps
         self.recovery.update(torch.where(terminated, frac, torch.ones_like(frac)), done)
-        trainable = done & (self._spec_episode == 0)  # spec episodes move no sampler/curriculum
-        if self.sampler is not None:
-            if self.sync_free:
-                self.sampler.record(self.clip_id, self._frames(), terminated & trainable)
-            else:
-                ids = trainable.nonzero().squeeze(-1)
-                if ids.numel():
-                    self.sampler.record(self.clip_id[ids], self._frames()[ids], terminated[ids])
+        trainable = done & (self._spec_episode == 0)  # spec episodes move no curriculum
         if self.curriculum is not None:
             if self.sync_free:
                 self.curriculum.update(trainable, truncated, terminated)
