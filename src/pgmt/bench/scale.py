@@ -142,6 +142,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="PPO stage 1: recovery pool built once in a temporary directory, "
                         "or the recovery curriculum off")  # fmt: skip
     parser.add_argument("--skip-ppo", action="store_true", help="raw/env columns only")
+    parser.add_argument("--cuda-graphs", action="store_true",
+                        help="env step in CUDA graphs (EnvConfig.cuda_graphs), env and PPO columns")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="also print the rows as JSON lines")
     parser.add_argument("--out", type=Path, default=None, help="append the markdown to FILE")
 
@@ -263,7 +265,8 @@ def make_context(args: argparse.Namespace, tmp_dir: Path) -> Context:
 
     device, backend = resolve_device(args.device, args.backend)
     trainer = TrainerConfig(wandb=False, progress_bar=False, steps_per_env=args.steps_per_env)
-    env = EnvConfig(recovery=RecoveryConfig(enabled=args.recovery == "pool"))
+    env = EnvConfig(recovery=RecoveryConfig(enabled=args.recovery == "pool"),
+                    cuda_graphs=args.cuda_graphs)  # fmt: skip
     cfg = RunConfig(device=device, backend=backend, num_envs=max(args.worlds),
                     cache_dir=str(tmp_dir / "cache"), trainer=trainer, env=env)  # fmt: skip
     cfg = resolve_hardware(cfg)
@@ -278,7 +281,8 @@ def measure_physics(ctx: Context, scene: str, n: int) -> dict[str, Any]:
     t0 = time.perf_counter()
     env, raw = build_env_and_raw(SCENES[scene], n, ctx.backend, str(ctx.device),
                                  ctx.bench_motions, randomization=True, nthread=a.nthread,
-                                 terrain=ctx.terrain_of(scene))  # fmt: skip
+                                 terrain=ctx.terrain_of(scene),
+                                 cuda_graphs=a.cuda_graphs)  # fmt: skip
     build_s = time.perf_counter() - t0
     t = time_env_and_raw(env, raw, steps=a.steps, repeats=a.repeats, warmup=a.warmup,
                          gain_scale=a.gain_scale)  # fmt: skip
@@ -440,6 +444,7 @@ def header_info(args: argparse.Namespace, ctx: Context) -> dict[str, Any]:
             if args.recovery == "pool"
             else "recovery curriculum off"
         ),
+        "cuda_graphs": bool(args.cuda_graphs and cuda),
         "versions": {"torch": torch.__version__, "mujoco": _version("mujoco"),
                      "mujoco_warp": _version("mujoco_warp"), "warp": _version("warp-lang")},
     }  # fmt: skip
@@ -456,7 +461,10 @@ def _reconstructed(args: argparse.Namespace) -> list[str]:
         if isinstance(value, list):
             value = ",".join(str(v) for v in value)
         out += [f"--{action_key.replace('_', '-')}", str(value)]
-    return out + (["--skip-ppo"] if args.skip_ppo else [])
+    return (
+        out + (["--skip-ppo"] if args.skip_ppo else [])
+        + (["--cuda-graphs"] if args.cuda_graphs else [])
+    )  # fmt: skip
 
 
 def _fmt(value: Any, spec: str) -> str:
@@ -526,7 +534,8 @@ def format_report(
         "",
         f"- Device {info['device']}, backend {info['backend']}; torch {v['torch']}, mujoco "
         f"{v['mujoco']}, mujoco-warp {v['mujoco_warp']}, warp {v['warp']}.",
-        f"- Timing: {info['timing']}.",
+        f"- Timing: {info['timing']}. Env step in CUDA graphs: "
+        f"{'yes' if info['cuda_graphs'] else 'no'}.",
         f"- raw/env: flat = `build_scene(None)` + stage `pretrain` env, terrain = "
         f"`generate_terrain(TerrainConfig(), seed=0)` + stage `inject` env; gain scale "
         f"{args.gain_scale:g}, randomisation on, {args.motions} motions, zero actions; fastest of "
