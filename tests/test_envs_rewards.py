@@ -209,6 +209,10 @@ def test_penalty_terms_known_values():
     torch.testing.assert_close(
         rw.undesired_contact(t, threshold=0.1), torch.tensor([1.0, 2.0, 1.0])
     )
+    # strictly above the threshold: world 1's pelvis carries exactly 5 N
+    torch.testing.assert_close(
+        rw.undesired_contact(t, threshold=5.0), torch.tensor([0.0, 1.0, 1.0])
+    )
     torch.testing.assert_close(
         rw.head_torso_impact(t), torch.tensor([0.25, 25.0 + 1e6, 1e4]), rtol=1e-6, atol=0
     )

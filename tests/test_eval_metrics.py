@@ -167,6 +167,10 @@ def test_joint_and_contact_helpers():
     assert joint_sq_error_mean(q, r).item() == pytest.approx((0.01 + 0.04 + 0.16) / 4)
     f = torch.tensor([[[0.0, 0.0, 6.0], [3.0, 0.0, 0.0]]])
     assert foot_contact_from_force(f, 5.0).tolist() == [[True, False]]
+    # the full force norm counts (a purely horizontal 6 N is contact), and strictly above: 5 N
+    # at threshold 5 is not
+    g = torch.tensor([[[6.0, 0.0, 0.0], [0.0, 3.0, 4.0]]])
+    assert foot_contact_from_force(g, 5.0).tolist() == [[True, False]]
     assert contact_f1(3, 1, 2) == pytest.approx(6 / 9)
     assert contact_f1(0, 0, 0) is None
 
