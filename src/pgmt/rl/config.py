@@ -72,6 +72,10 @@ class TrainerConfig:
     """Training stage name stored in checkpoints (a checkpoint of another stage is refused)."""
     time_budget_s: float | None = None
     """Stop (with a checkpoint) once this much wall-clock time has passed in ``train`` (s)."""
+    cuda_graph_policy: bool = False
+    """On CUDA, replay the acting policy's forward (normalisation, actor, sampling) from a CUDA
+    graph during collection (``tensordict.nn.CudaGraphModule``). Off until checked on a GPU
+    (``tests/test_rl_gpu.py``)."""
     normalize_observations: bool = True
     """Normalise observations with running mean/variance (saved in checkpoints)."""
     normalize_keys: list[str] | None = None

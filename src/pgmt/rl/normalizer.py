@@ -125,8 +125,8 @@ class NormalizedModule(TensorDictModuleBase):
     """Runs ``module`` on normalised observations; writes only ``module``'s outputs back.
 
     The input tensordict keeps its raw observations (the collector stores those). Use it for
-    the collector's policy and for evaluation/deployment; the PPO update normalises the batch
-    once and calls the bare modules.
+    the collector's policy and for evaluation/deployment; the PPO update normalises each
+    minibatch itself and calls the bare modules.
     """
 
     def __init__(self, normalizer: ObservationNormalizer | None, module: TensorDictModuleBase):

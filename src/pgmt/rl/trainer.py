@@ -214,9 +214,15 @@ class Trainer:
         n = self.env.batch_size[0]
         # No policy_device: the collector must act with the very modules PPO updates (with a
         # policy device set it deep-copies the policy when a device compares unequal).
+        policy = self.policy()
+        if self.cfg.cuda_graph_policy and self.device.type == "cuda":
+            from tensordict.nn import CudaGraphModule
+
+            # weights and normaliser statistics change in place, so the graph sees the updates
+            policy = CudaGraphModule(policy, warmup=2, device=self.device)
         self._collector = Collector(
             self.env,
-            self.policy(),
+            policy,
             frames_per_batch=n * self.cfg.steps_per_env,
             total_frames=-1,
             env_device=self.device,
