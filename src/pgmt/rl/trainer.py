@@ -214,21 +214,23 @@ class Trainer:
         n = self.env.batch_size[0]
         # No policy_device: the collector must act with the very modules PPO updates (with a
         # policy device set it deep-copies the policy when a device compares unequal).
-        policy = self.policy()
-        if self.cfg.cuda_graph_policy and self.device.type == "cuda":
-            from tensordict.nn import CudaGraphModule
-
-            # weights and normaliser statistics change in place, so the graph sees the updates
-            policy = CudaGraphModule(policy, warmup=2, device=self.device)
+        on_cuda = self.device.type == "cuda"
+        # weights and normaliser statistics change in place, so a policy graph sees the updates
+        graph = self.cfg.cuda_graph_policy and on_cuda
         self._collector = Collector(
             self.env,
-            policy,
+            self.policy(),
             frames_per_batch=n * self.cfg.steps_per_env,
             total_frames=-1,
             env_device=self.device,
             storing_device=self.device,
             trust_policy=True,
             auto_register_policy_transforms=False,
+            # the batch is used up before the next rollout: no copy of the collector's buffer
+            # (and no side stream plus event wait around it)
+            return_same_td=True,
+            no_cuda_sync=True,
+            cudagraph_policy={"warmup": 2, "device": self.device} if graph else False,
         )
         self._collector_iter = iter(self._collector)
         if self._pending_rng is not None:  # after the collector's reset, as in the saved run
