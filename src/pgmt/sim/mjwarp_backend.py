@@ -7,6 +7,10 @@ leading world dimension (``put_model(batch_sizes=...)``; mujoco-warp indexes suc
 ``decimation`` substeps, and the kinematics refresh after a reset, are captured once as CUDA
 graphs and replayed. A reset refreshes kinematics only (mujoco-warp runs every world, and a full
 forward pass would cost about one more substep per control step).
+
+The solver's iteration caps are the model's (``<option iterations ls_iterations>``, kept low for
+speed): falling robots hit them every step, so those two notices are not printed; buffer and
+contact overflows (lost constraints) still are.
 """
 
 from __future__ import annotations
@@ -76,6 +80,8 @@ class MjwarpSim(BatchedSim):
             self._m = mjw.put_model(
                 model, batch_sizes={f: num_worlds for f in BATCHED_MODEL_FIELDS}
             )
+            capped = mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS
+            self._m.opt.warn_overflow = int(self._m.opt.warn_overflow) & ~int(capped)
             data = mujoco.MjData(model)
             mujoco.mj_forward(model, data)
             self._d = mjw.put_data(model, data, nworld=num_worlds, nconmax=nconmax, njmax=njmax)
