@@ -4,7 +4,8 @@
 #   TESTS=all BENCH="env" TRAIN_S=240 RUN=runs/gpu1 bash benchmarks/device/call.sh
 # TESTS runs gpu-marked tests (`all`, or test files); BENCH lists benchmarks (env, scale-flat, scale-terrain);
 # TRAIN_S > 0 trains (resuming RUN when it holds a checkpoint) for that many seconds; STAGE and
-# EXTRA pass a stage and extra Hydra overrides. Results go under $OUT (at most 8 files).
+# EXTRA pass a stage and extra Hydra overrides; SCALE_ARGS extra `bench scale` options (e.g.
+# "--cuda-graphs --worlds 8192"). Results go under $OUT (at most 8 files).
 set -uo pipefail
 export PYTHONPATH=$PWD/.devkit/site:$PWD/src:${PYTHONPATH:-}
 export WARP_CACHE_PATH=$PWD/.devkit/warp-cache
@@ -26,7 +27,7 @@ for b in ${BENCH:-}; do
            timeout 200 python -m pgmt.bench env --device cuda --backend mjwarp --worlds $n \
              --steps 50 --repeats 3 --json $flag
          done > "$OUT/bench_$b.jsonl" 2>&1; grep '^{' "$OUT/bench_$b.jsonl" | cut -c1-600 ;;
-    scale-*) timeout 400 python -m pgmt.bench scale --scenes "${b#scale-}" \
+    scale-*) timeout 400 python -m pgmt.bench scale --scenes "${b#scale-}" ${SCALE_ARGS:-} \
                --out "$OUT/bench_${b}.md" > "$OUT/bench_${b}.log" 2>&1; tail -30 "$OUT/bench_${b}.log" ;;
   esac
 done
