@@ -24,6 +24,7 @@ import torch
 import warp as wp
 from torch import Tensor
 
+from pgmt.selection import put
 from pgmt.sim.base import BatchedSim
 
 wp.config.quiet = True  # no banner on init
@@ -177,15 +178,11 @@ class MjwarpSim(BatchedSim):
         self._refresh()
 
     def _reset_masked(self, mask: Tensor, qpos: Tensor, qvel: Tensor, ctrl: Tensor) -> None:
-        def put(field: Tensor, value: Tensor) -> None:
-            sel = mask.view(-1, *([1] * (field.dim() - 1)))
-            field.copy_(torch.where(sel, value.to(field.dtype), field))
-
-        put(self._views["qpos"], qpos)
-        put(self._views["qvel"], qvel)
-        put(self._ctrl, ctrl)
+        put(self._views["qpos"], mask, qpos.to(self._views["qpos"].dtype))
+        put(self._views["qvel"], mask, qvel.to(self._views["qvel"].dtype))
+        put(self._ctrl, mask, ctrl.to(self._ctrl.dtype))
         for t in self._state_to_clear:
-            put(t, torch.zeros((), dtype=t.dtype, device=t.device))
+            put(t, mask, 0)
         sensordata = self._views["sensordata"]
         acc = sensordata[:, self._acc_sensor_cols]
         sensordata[:, self._acc_sensor_cols] = torch.where(mask[:, None], 0, acc)
@@ -204,8 +201,7 @@ class MjwarpSim(BatchedSim):
         self._refresh()
 
     def _set_qvel_masked(self, mask: Tensor, qvel: Tensor, refresh: bool) -> None:
-        field = self._views["qvel"]
-        field.copy_(torch.where(mask[:, None], qvel.to(field.dtype), field))
+        put(self._views["qvel"], mask, qvel.to(self._views["qvel"].dtype))
         if refresh:
             self._refresh()
 
