@@ -8,7 +8,9 @@ actions: the default pose; ``--gain-scale 8`` keeps the G1 standing, as in ``ben
 raw side is ``sim.step`` plus every read-out. ``ratio`` = env time / raw time per step, from
 process CPU time (robust to other load on a shared machine); ``wall_ratio`` from wall time;
 ``overhead_ratio`` = env time / the env's own ``sim.step`` time (its worlds' physics may cost
-more than the raw side's: fallen robots make more contacts).
+more than the raw side's: fallen robots make more contacts); ``wrapped_ratio`` = env time / (the
+env's own ``sim.step`` time + the raw side's read-out time): the env against the raw physics of
+its own worlds' states.
 By default both sides run single-threaded (``--nthread 1``, one torch thread), so CPU time and
 wall time measure the same work; ``--nthread 0`` uses every core for the physics.
 """
@@ -144,15 +146,19 @@ def time_env_and_raw(
         _sync(env.device)
         return time.perf_counter() - t0, time.process_time() - c0, physics["cpu"]
 
-    def raw_block(steps: int) -> tuple[float, float]:
+    def raw_block(steps: int) -> tuple[float, float, float]:
         _sync(raw.device)
+        readouts = 0.0
         t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(steps):
             raw.step(targets)
+            _sync(raw.device)
+            r0 = clock()
             for name in READOUTS:
                 getattr(raw, name)
-        _sync(raw.device)
-        return time.perf_counter() - t0, time.process_time() - c0
+            _sync(raw.device)
+            readouts += clock() - r0
+        return time.perf_counter() - t0, time.process_time() - c0, readouts
 
     env.sim.step = timed_step
     try:
@@ -172,12 +178,14 @@ def time_env_and_raw(
     best = min(t_env, key=lambda t: t[k])
     if cuda:
         te, tr = we, wr
+    best_raw = min(t_raw, key=lambda t: t[k])
     return {
         "env_s": te,
         "raw_s": tr,
         "env_wall_s": we,
         "raw_wall_s": wr,
         "env_physics_s": best[2],  # the env's sim.step time in its fastest block
+        "raw_readout_s": best_raw[2],  # the raw side's read-out time in its fastest block
         "episodes_finished": stats.get("episode/count", 0.0),
         "timing": ("wall time" if cuda else "process CPU time") + ", fastest block of each side",
     }
@@ -220,7 +228,9 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
         "ratio": te / tr,
         "wall_ratio": we / wr,
         "overhead_ratio": te / own_physics,
+        "wrapped_ratio": te / (own_physics + t["raw_readout_s"]),
         "env_physics_ms_per_step": 1e3 * own_physics / args.steps,
+        "readout_ms_per_step": 1e3 * t["raw_readout_s"] / args.steps,
         "env_ms_per_step": 1e3 * te / args.steps,
         "sim_ms_per_step": 1e3 * tr / args.steps,
         "nthread": args.nthread,

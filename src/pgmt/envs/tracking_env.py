@@ -250,11 +250,11 @@ class TrackingEnv(EnvBase):
             return {}
         if bool(done.any()):
             return super()._native_autoreset_set_invalid_next_observation(tensordict)
-        out = {}
+        out = {}  # the same tensors (fresh each step; nothing writes them in place)
         for key in self._observation_keys_step_mdp:
             obs = next_td.get(key, None)
             if isinstance(obs, Tensor):
-                out[key] = obs.clone()
+                out[key] = obs
         return out
 
     # ---- specs ---------------------------------------------------------------------------------
