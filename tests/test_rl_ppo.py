@@ -175,7 +175,7 @@ def test_first_minibatch_ratio_is_one_with_normalised_observations(tmp_path):
     data = next(trainer._collector_iter)
     assert not torch.allclose(data["action"], data["loc"])  # the collector samples actions
     batch = data.copy()
-    trainer.ppo.compute_advantage(batch)  # the PPO update normalises chunks itself
+    trainer.ppo.compute_advantage(batch, final_obs=trainer._final_obs())  # normalises chunks
     ppo = trainer.ppo
     out = ppo.loss(ppo.input_transform(batch.reshape(-1)))  # what an update minibatch sees
     torch.testing.assert_close(out["mean_ratio"], torch.tensor(1.0))
@@ -224,3 +224,35 @@ def test_batch_must_be_n_by_t():
     actor, critic = make_toy_actor_critic(env)
     with pytest.raises(ValueError, match=r"\[N, T\]"):
         _ppo(actor, critic, env).compute_advantage(TensorDict({}, batch_size=[4]))
+
+
+def test_compact_rollout_gives_the_advantages_of_the_full_one(tmp_path):
+    """Without the stored ("next", obs), a step's next observation is the next step's root one
+    and the last step's the collector's carrier: GAE comes out the same."""
+    torch.manual_seed(0)
+    env = ToyReachEnv(16, seed=0)
+    actor, critic = make_toy_actor_critic(env)
+    cfg = TrainerConfig(
+        seed=0, wandb=False, progress_bar=False, steps_per_env=40, compact_rollout=False
+    )  # fmt: skip  (horizon 32: some episodes end)
+    trainer = Trainer(env, actor, critic, PPOConfig(), cfg, tmp_path)
+    trainer._make_collector()
+    data = next(trainer._collector_iter)
+    assert data["next", "done"].any() and (~data["next", "done"]).any()
+    final = trainer._collector._carrier.copy()
+    full = data.copy()
+    trainer.ppo.compute_advantage(full)
+    obs_keys = [k for k in data["next"].keys(True, True) if k[0] == "obs" or k == "obs"]
+    compact = data.exclude(*[("next", *k) if isinstance(k, tuple) else ("next", k)
+                             for k in obs_keys])  # fmt: skip
+    assert not [
+        k for k in compact.keys(True, True) if isinstance(k, tuple) and k[:2] == ("next", "obs")
+    ]
+    trainer.ppo.compute_advantage(compact, final_obs=final)
+    for key in ("state_value", "advantage", "value_target"):
+        torch.testing.assert_close(compact[key], full[key], rtol=0, atol=1e-6, msg=key)
+    # a wrong final observation changes the last step's targets: the carrier is really used
+    wrong = final.clone().apply(lambda x: x + 1.0 if x.is_floating_point() else x)
+    trainer.ppo.compute_advantage(compact, final_obs=wrong)
+    live = ~data["next", "done"][:, -1].squeeze(-1)
+    assert (compact["value_target"][live, -1] - full["value_target"][live, -1]).abs().max() > 1e-4

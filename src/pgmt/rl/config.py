@@ -72,6 +72,11 @@ class TrainerConfig:
     """Training stage name stored in checkpoints (a checkpoint of another stage is refused)."""
     time_budget_s: float | None = None
     """Stop (with a checkpoint) once this much wall-clock time has passed in ``train`` (s)."""
+    compact_rollout: bool = True
+    """Store each step's observations once (TorchRL's ``compact_obs``): a step's next
+    observation is the next step's root one and the last step's comes from the collector, which
+    halves the rollout's memory. Needs an env with native auto-reset (NaN next observations at
+    done steps)."""
     cuda_graph_policy: bool = False
     """On CUDA, replay the acting policy's forward (normalisation, actor, sampling) from a CUDA
     graph during collection (``tensordict.nn.CudaGraphModule``). Off until checked on a GPU

@@ -148,11 +148,16 @@ class PPOUpdate:
         """Key of the behaviour log-probability the collector must store."""
         return self.loss.tensor_keys.sample_log_prob
 
-    def compute_advantage(self, batch: TensorDictBase) -> dict[str, float]:
+    def compute_advantage(
+        self, batch: TensorDictBase, final_obs: TensorDictBase | None = None
+    ) -> dict[str, float]:
         """Write ``"state_value"``, ``"advantage"`` ``[N, T, 1]`` and ``"value_target"``.
 
-        ``batch`` is the ``[N, T]`` rollout (root and ``"next"`` observations), as the
-        collector stored it (``input_transform`` normalises each chunk).
+        ``batch`` is the ``[N, T]`` rollout as the collector stored it (``input_transform``
+        normalises each chunk), with its ``"next"`` observations; or, with ``final_obs`` (the
+        ``[N]`` root observations after the rollout), without them (a compact rollout): a
+        step's next observation is then the next step's root one, the last step's is
+        ``final_obs``, and done steps bootstrap from V(s_t) as under native auto-reset.
         Returns the explained variance of the values w.r.t. the targets (mean over heads).
         """
         if batch.batch_dims != 2:
@@ -165,17 +170,25 @@ class PPOUpdate:
                 f"('next','reward') has shape {tuple(reward.shape)}; expected [N, T, G] with "
                 f"G = {len(self.reward_groups)} groups {self.reward_groups}"
             )
-        next_td = batch.get("next")
-        in_keys = self.critic.in_keys
-        next_valid = _finite_rows(next_td, in_keys, 2)  # [N, T]
         transform = self.input_transform
 
         def next_transform(td: TensorDictBase) -> TensorDictBase:
             return transform(_zero_nan(td))  # auto-reset NaN rows (bootstrapped from value)
 
         value = _values(self.critic, batch.reshape(-1), chunk, transform).reshape(n, t, -1)
-        next_value = _values(self.critic, next_td.reshape(-1), chunk, next_transform)
-        next_value = next_value.reshape(n, t, -1)
+        if final_obs is None:
+            next_td = batch.get("next")
+            next_valid = _finite_rows(next_td, self.critic.in_keys, 2)  # [N, T]
+            next_value = _values(self.critic, next_td.reshape(-1), chunk, next_transform)
+            next_value = next_value.reshape(n, t, -1)
+        else:
+            if final_obs.batch_size != torch.Size([n]):
+                raise ValueError(
+                    f"final_obs has batch_size {tuple(final_obs.batch_size)}, expected [{n}]"
+                )
+            final = _values(self.critic, final_obs, chunk, next_transform).reshape(n, 1, -1)
+            next_value = torch.cat((value[:, 1:], final), dim=1)
+            next_valid = ~batch.get(("next", "done")).reshape(n, t)
         next_value = bootstrap_next_value(next_value, value, next_valid)
         if not self.split:
             reward = reward.sum(-1, keepdim=True)  # [N, T, 1] aggregate return

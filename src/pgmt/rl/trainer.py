@@ -22,6 +22,7 @@ from typing import Any
 
 import torch
 import torch.distributed as dist
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 from torchrl.collectors import Collector
@@ -133,6 +134,11 @@ class Trainer:
         groups = getattr(env, "reward_groups", None)
         if not groups:
             raise ValueError("env has no reward_groups: name the G reward groups of [N, G] rewards")
+        if cfg.compact_rollout and not env.__dict__.get("_torchrl_native_autoreset", False):
+            raise ValueError(
+                "trainer.compact_rollout needs an env with native auto-reset (its done steps' "
+                "next observations are NaN); set trainer.compact_rollout=false for this env"
+            )
         self.env = env
         self.actor = actor
         self.critic = critic
@@ -231,6 +237,7 @@ class Trainer:
             return_same_td=True,
             no_cuda_sync=True,
             cudagraph_policy={"warmup": 2, "device": self.device} if graph else False,
+            compact_obs=self.cfg.compact_rollout,
         )
         self._collector_iter = iter(self._collector)
         if self._pending_rng is not None:  # after the collector's reset, as in the saved run
@@ -330,6 +337,19 @@ class Trainer:
             stats = dict(zip(keys, values.tolist(), strict=True))
         return stats
 
+    def _final_obs(self) -> TensorDictBase | None:
+        """Compact rollouts: the root observations after the last step (the collector's
+        carrier: the first step of the next rollout)."""
+        if not self.cfg.compact_rollout:
+            return None
+        carrier = getattr(self._collector, "_carrier", None)
+        if carrier is None:
+            raise RuntimeError(
+                "trainer.compact_rollout needs the collector's carrier (TorchRL 0.14's "
+                "Collector._carrier) and found none: set trainer.compact_rollout=false"
+            )
+        return carrier
+
     def iterate(self) -> dict[str, Any]:
         """One PPO iteration (collect, advantage, update, normaliser); returns its metrics."""
         if self._collector is None:
@@ -349,7 +369,7 @@ class Trainer:
         # PPO normalises each chunk and minibatch itself (no normalised copy of the rollout);
         # the statistics move only after the update, as the collector acted with them
         batch = data.copy()
-        metrics.update(self.ppo.compute_advantage(batch))
+        metrics.update(self.ppo.compute_advantage(batch, final_obs=self._final_obs()))
         metrics.update(self.ppo.update(batch))
         if self.normalizer is not None:
             self.normalizer.update(data)
