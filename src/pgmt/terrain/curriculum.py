@@ -124,10 +124,6 @@ class TerrainCurriculum:
         u = torch.rand(rows(sel), 2, generator=self._gen, device=self.device)
         return c + (2 * u - 1) * self.cfg.spawn_offset_m
 
-    def tile_center_w(self, level: Tensor, col: Tensor) -> Tensor:
-        """World xy ``[M, 2]`` of the centres of tiles ``(level [M], col [M])`` (on the device)."""
-        return self._tile_center_w[level, col]
-
     # --- behaviour-terrain compatibility ---------------------------------------------------------
     def max_level_table(self, tags: Sequence[str]) -> Tensor:
         """Highest allowed level ``[T, F]`` long per tag and family (-1 = family not allowed)."""
