@@ -558,3 +558,11 @@ def test_bad_inputs_raise(sim):
         sim.set_body_mass(_ids(0), torch.zeros(1, robot.NUM_BODIES))
     with pytest.raises(ValueError, match="friction"):
         sim.set_friction(_ids(0), torch.tensor([-1.0]))
+    with pytest.raises(ValueError, match=r"world mask must have shape \[4\]"):
+        sim.reset(torch.ones(N + 1, dtype=torch.bool), *default_state(N + 1))
+    with pytest.raises(ValueError, match=r"qpos has shape \(1, 36\), expected \[4, 36\]"):
+        sim.reset(torch.ones(N, dtype=torch.bool), qpos, qvel)  # a mask takes [N] rows
+    mask = torch.zeros(N, dtype=torch.bool)
+    mask[1] = True
+    with pytest.raises(ValueError, match="friction"):  # checked on the CPU by default
+        sim.set_friction(mask, torch.tensor([1.0, -1.0, 1.0, 1.0]))

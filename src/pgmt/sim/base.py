@@ -12,8 +12,8 @@ zero in the reset worlds (no substep has run there yet).
 
 Worlds are selected by ``env_ids``: long indices ``[M]`` (values ``[M, ...]``), or a bool mask
 ``[N]`` (values ``[N, ...]``, unselected rows ignored). The mask form never reads device values
-on the host, so on CUDA it keeps an env step free of synchronisation; it skips the value checks
-(e.g. friction >= 0) that the index form makes.
+on the host, so on CUDA it keeps an env step free of synchronisation; there it skips the value
+checks (e.g. friction >= 0) that the index form makes (``check_mask_values``, on on the CPU).
 """
 
 from __future__ import annotations
