@@ -236,7 +236,7 @@ class Trainer:
             # (and no side stream plus event wait around it)
             return_same_td=True,
             no_cuda_sync=True,
-            cudagraph_policy={"warmup": 2, "device": self.device} if graph else False,
+            cudagraph_policy={"warmup": 2} if graph else False,  # on the policy's device
             compact_obs=self.cfg.compact_rollout,
         )
         self._collector_iter = iter(self._collector)
