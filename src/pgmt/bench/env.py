@@ -146,10 +146,20 @@ def time_env_and_raw(
         _sync(env.device)
         return time.perf_counter() - t0, time.process_time() - c0, physics["cpu"]
 
-    def raw_block(steps: int) -> tuple[float, float, float]:
+    def raw_block(steps: int) -> tuple[float, float]:
         _sync(raw.device)
-        readouts = 0.0
         t0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(steps):
+            raw.step(targets)
+            for name in READOUTS:
+                getattr(raw, name)
+        _sync(raw.device)
+        return time.perf_counter() - t0, time.process_time() - c0
+
+    def readout_block(steps: int) -> float:
+        """The read-outs alone (each step's physics untimed), outside the timed raw blocks so
+        their per-step syncs do not slow the raw side."""
+        total = 0.0
         for _ in range(steps):
             raw.step(targets)
             _sync(raw.device)
@@ -157,18 +167,19 @@ def time_env_and_raw(
             for name in READOUTS:
                 getattr(raw, name)
             _sync(raw.device)
-            readouts += clock() - r0
-        return time.perf_counter() - t0, time.process_time() - c0, readouts
+            total += clock() - r0
+        return total
 
     env.sim.step = timed_step
     try:
         env_block(warmup)
         raw_block(warmup)
         env.episode_stats()
-        t_env, t_raw = [], []
+        t_env, t_raw, t_readout = [], [], []
         for _ in range(repeats):
             t_env.append(env_block(steps))
             t_raw.append(raw_block(steps))
+            t_readout.append(readout_block(steps))
         stats = env.episode_stats()
     finally:
         del env.sim.step  # back to the sim's own method
@@ -178,14 +189,13 @@ def time_env_and_raw(
     best = min(t_env, key=lambda t: t[k])
     if cuda:
         te, tr = we, wr
-    best_raw = min(t_raw, key=lambda t: t[k])
     return {
         "env_s": te,
         "raw_s": tr,
         "env_wall_s": we,
         "raw_wall_s": wr,
         "env_physics_s": best[2],  # the env's sim.step time in its fastest block
-        "raw_readout_s": best_raw[2],  # the raw side's read-out time in its fastest block
+        "raw_readout_s": min(t_readout),  # read-outs of one block of steps, fastest
         "episodes_finished": stats.get("episode/count", 0.0),
         "timing": ("wall time" if cuda else "process CPU time") + ", fastest block of each side",
     }
