@@ -426,7 +426,9 @@ class BatchedSim(ABC):
 
         self._write_rows(body_mass, env_ids, fill)
         subtree = self._model_field("body_subtreemass")  # [N, nbody]
-        subtree.copy_((body_mass @ self._subtree_t.T.to(body_mass.dtype)).to(subtree.dtype))
+        masses = body_mass if env_ids.dtype == torch.bool else body_mass[env_ids]
+        totals = (masses @ self._subtree_t.T.to(masses.dtype)).to(subtree.dtype)
+        self._write_rows(subtree, env_ids, lambda rows: rows.copy_(totals))
         self._model_changed()
 
     def set_body_com(self, env_ids: Tensor, com_b: Tensor) -> None:
