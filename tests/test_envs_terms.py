@@ -128,18 +128,8 @@ def test_failure_tests_and_delay():
 
 
 # ---- counter-based draws ----------------------------------------------------------------------
-def test_hash_matches_python_reference_and_is_slot_independent():
-    def lowbias32(x):
-        x &= 0xFFFFFFFF
-        x ^= x >> 16
-        x = (x * 0x7FEB352D) & 0xFFFFFFFF
-        x ^= x >> 15
-        x = (x * 0x846CA68B) & 0xFFFFFFFF
-        return x ^ (x >> 16)
-
-    xs = [0, 1, 12345, 0xFFFFFFFF, 0xDEADBEEF, 2**40 + 7]
-    got = rnd.hash32(torch.tensor(xs, dtype=torch.long)).tolist()
-    assert got == [lowbias32(x) for x in xs]
+def test_counter_draws_are_slot_independent():
+    # (the hash itself is checked against a Python reference in test_hashing.py)
     seeds = torch.tensor([5, 9, 5], dtype=torch.long)
     u = rnd.counter_uniform(seeds, torch.tensor([3, 3, 3]), 7, 4)
     assert torch.equal(u[0], u[2]) and not torch.equal(u[0], u[1])

@@ -119,22 +119,29 @@ def _reference_readouts(model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarra
     return d, d.xpos[ids], d.xquat[ids], vel[:, 3:], vel[:, :3]
 
 
-def _foot_force_reference(model: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
-    """Net ground force on each foot body from d.contact (mj_contactForce), world frame."""
-    out = np.zeros((2, 3))
-    feet = [model.body(n).id for n in robot.FEET_BODY_NAMES]
+def _body_force_reference(model: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+    """Net ground force on every `robot.BODY_NAMES` body from d.contact (mj_contactForce summed
+    per body), world frame, ``[B, 3]``."""
+    body_ids = [model.body(n).id for n in robot.BODY_NAMES]
+    out = np.zeros((len(body_ids), 3))
     f6 = np.zeros(6)
     for i in range(d.ncon):
         c = d.contact[i]
         mujoco.mj_contactForce(model, d, i, f6)
         frame = c.frame.reshape(3, 3)  # rows: normal, tangent1, tangent2
         f_on_geom2 = frame.T @ f6[:3]  # positive normal force pushes geom2 along the normal
-        for k, foot in enumerate(feet):
-            if model.geom_bodyid[c.geom2] == foot:
+        for k, b in enumerate(body_ids):
+            if model.geom_bodyid[c.geom2] == b:
                 out[k] += f_on_geom2
-            elif model.geom_bodyid[c.geom1] == foot:
+            elif model.geom_bodyid[c.geom1] == b:
                 out[k] -= f_on_geom2
     return out
+
+
+def _foot_force_reference(model: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+    """The (left, right) foot rows of `_body_force_reference`, ``[2, 3]``."""
+    feet = [robot.BODY_NAMES.index(n) for n in robot.FEET_BODY_NAMES]
+    return _body_force_reference(model, d)[feet]
 
 
 # --------------------------------------------------------------------------------- standing
@@ -235,24 +242,6 @@ def test_foot_forces_match_contact_forces(sim, model):
         assert ref[:, 2].min() > 50.0  # both feet loaded: a meaningful comparison
         got = sim.foot_contact_force_w[w].double().numpy()
         np.testing.assert_allclose(got, ref, atol=0.02 * np.abs(ref).max())
-
-
-def _body_force_reference(model: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
-    """Net ground force on every `robot.BODY_NAMES` body from d.contact (mj_contactForce summed
-    per body), world frame, ``[B, 3]``."""
-    body_ids = [model.body(n).id for n in robot.BODY_NAMES]
-    out = np.zeros((len(body_ids), 3))
-    f6 = np.zeros(6)
-    for i in range(d.ncon):
-        c = d.contact[i]
-        mujoco.mj_contactForce(model, d, i, f6)
-        f_on_geom2 = c.frame.reshape(3, 3).T @ f6[:3]
-        for k, b in enumerate(body_ids):
-            if model.geom_bodyid[c.geom2] == b:
-                out[k] += f_on_geom2
-            elif model.geom_bodyid[c.geom1] == b:
-                out[k] -= f_on_geom2
-    return out
 
 
 def _lying_states(model: mujoco.MjModel) -> tuple[torch.Tensor, torch.Tensor]:
