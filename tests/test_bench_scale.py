@@ -57,7 +57,7 @@ def test_cpu_table(tmp_path, capsys):
         # env/raw time per step = raw throughput / env throughput, from the printed figures
         assert _number(r[col["env/raw time"]]) == pytest.approx(raw / env, rel=2e-3, abs=2e-3)
         assert ppo == pytest.approx(4 * 24 / s_iter, rel=5e-3, abs=1.0)
-        for name in ("torch peak GiB", "warp pool GiB", "device used GiB"):
+        for name in ("torch peak GiB", "torch reserved GiB", "warp pool GiB", "device used GiB"):
             assert r[col[name]] == "not run"  # no GPU memory on the CPU
     rows = [json.loads(ln) for ln in text.splitlines() if ln.startswith("{")]
     assert [(r["scene"], r["stage"]) for r in rows] == [("flat", "pretrain"), ("terrain", "inject")]
@@ -116,6 +116,7 @@ def test_targets_block_met_and_missed():
             15360,
             ppo_s_per_iteration=2.5,
             torch_peak_gib=9.0,
+            torch_reserved_gib=11.0,
             warp_pool_gib=4.0,
             device_used_gib=16.5,
         ),  # fmt: skip
@@ -126,7 +127,7 @@ def test_targets_block_met_and_missed():
     assert lines[3].endswith(": 240,000: missed by 10,000 (limit 250,000)")
     assert lines[4].endswith(": 2.500 s: met (limit 3.000 s)")
     assert "16.50 GiB: missed by 1.50 GiB (limit 15.00 GiB)" in lines[5]
-    assert "torch 9.00 GiB, warp 4.00 GiB" in lines[5]
+    assert "torch 9.00 GiB, torch reserved 11.00 GiB, warp 4.00 GiB" in lines[5]
     rows[2]["ppo_s_per_iteration"] = "OOM"
     assert scale.targets_block(rows).splitlines()[4].endswith(": OOM")
 
@@ -140,7 +141,7 @@ def test_plan_and_arguments():
         ("flat", 1024, True), ("flat", 8192, True),
     ]  # fmt: skip
     default = _args(["--scenes", "flat,terrain"])
-    on_gpu = scale.plan(default, "cuda")
+    on_gpu = scale.plan(default, "cuda:0")  # the device of a built context names its index
     assert [c for c in on_gpu if not c[2]] == [("terrain", 15360, False)]
     assert [n for s, n, _ in on_gpu if s == "terrain"] == [1024, 4096, 8192, 15360, 16384]
     assert all(physics for _, _, physics in scale.plan(default, "cpu"))

@@ -10,18 +10,39 @@ from pgmt.rl.trainer import Trainer
 
 @pytest.mark.gpu
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
-@pytest.mark.parametrize("graph_policy", [False, True])
-def test_trainer_runs_on_cuda_and_acts_with_the_updated_weights(tmp_path, graph_policy):
+def test_trainer_runs_on_cuda_and_acts_with_the_updated_weights(tmp_path):
     torch.manual_seed(0)
     env = ToyReachEnv(512, device="cuda")
     actor, critic = make_toy_actor_critic(env)
     actor.to("cuda")
     critic.to("cuda")
-    cfg = TrainerConfig(wandb=False, progress_bar=False, max_iterations=6, save_every=3,
-                        cuda_graph_policy=graph_policy)  # fmt: skip
+    cfg = TrainerConfig(wandb=False, progress_bar=False, max_iterations=6, save_every=3)
     trainer = Trainer(env, actor, critic, PPOConfig(), cfg, tmp_path)
     records = [trainer.iterate() for _ in range(6)]
     # the collector acted with the weights being trained: the ratio starts at 1 every iteration
     assert all(r["ppo/initial_ratio_error"] < 1e-4 for r in records)
     assert records[-1]["perf/peak_gpu_mem_gib"] > 0
     assert trainer.save().is_file()
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_trainer_resumes_on_cuda(tmp_path):
+    """A checkpoint loads back onto the GPU (generator states must stay CPU byte tensors) and
+    training goes on from its iteration."""
+    torch.manual_seed(0)
+    cfg = TrainerConfig(wandb=False, progress_bar=False, max_iterations=4, save_every=2)
+
+    def make() -> Trainer:
+        env = ToyReachEnv(256, device="cuda")
+        actor, critic = make_toy_actor_critic(env)
+        return Trainer(env, actor.to("cuda"), critic.to("cuda"), PPOConfig(), cfg, tmp_path)
+
+    first = make()
+    for _ in range(2):
+        first.iterate()
+    path = first.save()
+    second = make()
+    second.resume(path)
+    assert second.iteration == 2
+    assert second.iterate()["ppo/initial_ratio_error"] < 1e-4

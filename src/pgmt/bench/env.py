@@ -35,8 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gain-scale", type=float, default=8.0,
                         help="PD gain factor on both sides (8: the G1 stands at zero action)")  # fmt: skip
     parser.add_argument("--no-randomization", action="store_true")
-    parser.add_argument("--cuda-graphs", action="store_true",
-                        help="capture the env step in CUDA graphs (EnvConfig.cuda_graphs)")  # fmt: skip
+    parser.add_argument("--cuda-graphs", action=argparse.BooleanOptionalAction, default=True,
+                        help="capture the env step in CUDA graphs (EnvConfig.cuda_graphs); CUDA only")  # fmt: skip
     parser.add_argument("--motions", choices=("synthetic", "builtin"), default="synthetic",
                         help="two 2-min synthetic clips (few resets) or the built-in set "
                         "(5-9 s clips: an auto-reset every few seconds per env)")  # fmt: skip
@@ -77,7 +77,7 @@ def build_env_and_raw(
     motions,
     *,
     randomization: bool = True,
-    cuda_graphs: bool = False,
+    cuda_graphs: bool = True,
     nthread: int = 1,
     terrain=None,
 ):
@@ -231,7 +231,7 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
         "repeats": args.repeats,
         "gain_scale": args.gain_scale,
         "randomization": not args.no_randomization,
-        "cuda_graphs": args.cuda_graphs,
+        "cuda_graphs": args.cuda_graphs and env.device.type == "cuda",
         "motions": args.motions,
         "env_steps_per_s": n * args.steps / te,
         "sim_env_steps_per_s": n * args.steps / tr,

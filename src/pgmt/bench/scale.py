@@ -21,7 +21,9 @@ Columns of a row (scene ``flat`` = ``build_scene(None)`` with the stage-1 ``pret
   stage-1 policy on flat, stage-2 on terrain, fresh weights), one warm-up ``Trainer.iterate()``
   then the mean of ``--ppo-iters`` timed ones of ``--steps-per-env`` steps per env.
 - memory (CUDA, the PPO part of the row): torch peak = ``torch.cuda.max_memory_allocated``
-  since ``reset_peak_memory_stats`` at the start of the PPO part (torch tensors only); warp =
+  since ``reset_peak_memory_stats`` at the start of the PPO part (torch tensors only); torch
+  reserved = ``torch.cuda.max_memory_reserved`` over the same span (what torch's caching
+  allocator held: tensors plus cached, possibly fragmented blocks); warp =
   bytes in use in warp's CUDA mempool after the timed iterations (mujoco-warp allocates its
   Model/Data through warp, which torch does not see; warp can take a custom allocator, but
   that is not done here); device used = total - free of ``torch.cuda.mem_get_info`` after the
@@ -63,7 +65,7 @@ ERROR = "error"
 GIB = 2**30
 PHYSICS_KEYS = ("raw_env_steps_per_s", "env_env_steps_per_s", "env_raw_ratio")
 PPO_KEYS = ("ppo_env_steps_per_s", "ppo_s_per_iteration")
-MEMORY_KEYS = ("torch_peak_gib", "warp_pool_gib", "device_used_gib")
+MEMORY_KEYS = ("torch_peak_gib", "torch_reserved_gib", "warp_pool_gib", "device_used_gib")
 COLUMNS: tuple[tuple[str, str, str], ...] = (  # (row key, heading, format)
     ("scene", "scene", "s"),
     ("worlds", "N", "d"),
@@ -73,6 +75,7 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (  # (row key, heading, format)
     ("ppo_env_steps_per_s", "PPO env-steps/s", ",.0f"),
     ("ppo_s_per_iteration", "PPO s/iter", ".3f"),
     ("torch_peak_gib", "torch peak GiB", ".2f"),
+    ("torch_reserved_gib", "torch reserved GiB", ".2f"),
     ("warp_pool_gib", "warp pool GiB", ".2f"),
     ("device_used_gib", "device used GiB", ".2f"),
 )
@@ -142,8 +145,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="PPO stage 1: recovery pool built once in a temporary directory, "
                         "or the recovery curriculum off")  # fmt: skip
     parser.add_argument("--skip-ppo", action="store_true", help="raw/env columns only")
-    parser.add_argument("--cuda-graphs", action="store_true",
-                        help="env step in CUDA graphs (EnvConfig.cuda_graphs), env and PPO columns")  # fmt: skip
+    parser.add_argument("--cuda-graphs", action=argparse.BooleanOptionalAction, default=True,
+                        help="env step in CUDA graphs (EnvConfig.cuda_graphs), env and PPO columns; CUDA only")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="also print the rows as JSON lines")
     parser.add_argument("--out", type=Path, default=None, help="append the markdown to FILE")
 
@@ -335,6 +338,7 @@ def measure_ppo(ctx: Context, scene: str, n: int) -> dict[str, Any]:
         out["ppo_env_steps_per_s"] = n * a.steps_per_env / out["ppo_s_per_iteration"]
         if dev.type == "cuda":
             out["torch_peak_gib"] = torch.cuda.max_memory_allocated(dev) / GIB
+            out["torch_reserved_gib"] = torch.cuda.max_memory_reserved(dev) / GIB
             warp = warp_pool_used_gib(dev)
             out["warp_pool_gib"] = "n/a" if warp is None else warp
             out["device_used_gib"] = device_used_gib(dev)
@@ -375,11 +379,12 @@ def measure_row(ctx: Context, scene: str, n: int, physics: bool) -> dict[str, An
     return row
 
 
-def plan(args: argparse.Namespace, device: str) -> list[tuple[str, int, bool]]:
-    """``(scene, N, raw/env too?)`` of every row, by scene then N."""
+def plan(args: argparse.Namespace, device: str | torch.device) -> list[tuple[str, int, bool]]:
+    """``(scene, N, raw/env too?)`` of every row, by scene then N (``device``: e.g. ``cuda:0``)."""
     text = args.ppo_worlds
     if text is None:
-        text = "15360" if device == "cuda" and "terrain" in args.scenes else ""
+        on_cuda = torch.device(device).type == "cuda"
+        text = "15360" if on_cuda and "terrain" in args.scenes else ""
     extra = parse_ppo_worlds(text)
     cells = []
     for scene in args.scenes:
@@ -399,7 +404,7 @@ def measure_rows(args: argparse.Namespace) -> tuple[list[dict[str, Any]], dict[s
         ctx = make_context(args, Path(tmp))
         info = header_info(args, ctx)
         rows = []
-        for scene, n, physics in plan(args, str(ctx.device)):
+        for scene, n, physics in plan(args, ctx.device):
             row = measure_row(ctx, scene, n, physics)
             rows.append(row)
             print("[scale] " + " ".join(f"{k}={_fmt(row[k], f)}" for k, _, f in COLUMNS),
@@ -463,7 +468,7 @@ def _reconstructed(args: argparse.Namespace) -> list[str]:
         out += [f"--{action_key.replace('_', '-')}", str(value)]
     return (
         out + (["--skip-ppo"] if args.skip_ppo else [])
-        + (["--cuda-graphs"] if args.cuda_graphs else [])
+        + ([] if args.cuda_graphs else ["--no-cuda-graphs"])
     )  # fmt: skip
 
 
@@ -516,7 +521,9 @@ def targets_block(rows: list[dict[str, Any]]) -> str:
     value = _find(rows, "terrain", 15360, "device_used_gib")
     text = verdict(value, 15.0, True, " GiB", ".2f")
     if not isinstance(value, str):
-        parts = [f"{k.split('_')[0]} {format(v, '.2f')} GiB" for k in MEMORY_KEYS[:2]
+        labels = {"torch_peak_gib": "torch", "torch_reserved_gib": "torch reserved",
+                  "warp_pool_gib": "warp"}  # fmt: skip
+        parts = [f"{label} {format(v, '.2f')} GiB" for k, label in labels.items()
                  if not isinstance(v := _find(rows, "terrain", 15360, k), str)]  # fmt: skip
         text += f" [device used; {', '.join(parts)}]" if parts else " [device used]"
     lines.append(f"- peak GPU memory <= 15 GiB at 15,360 envs (stage 2): {text}")
@@ -547,7 +554,9 @@ def format_report(
         f"Trainer.iterate() of {args.steps_per_env} steps per env; wandb and progress bar off; "
         f"{info['recovery']}.",
         "- Memory (CUDA; the PPO part of the row): torch peak = torch.cuda.max_memory_allocated "
-        "since the part began (torch tensors only); warp pool = bytes in use in warp's CUDA "
+        "since the part began (torch tensors only); torch reserved = "
+        "torch.cuda.max_memory_reserved over the same span (tensors + the allocator's cache); "
+        "warp pool = bytes in use in warp's CUDA "
         "mempool after the timed iterations (mujoco-warp's Model/Data, invisible to torch; n/a: "
         "warp's mempool is off); "
         "device used = total - free (torch.cuda.mem_get_info) after the timed iterations, the "

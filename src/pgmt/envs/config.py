@@ -222,10 +222,11 @@ class EnvConfig:
     """Base seed of training episode seeds, samplers and curricula."""
     adaptive_sampling: bool = True
     """Sample clips/start frames by failure (``AdaptiveSampler``); else uniform."""
-    cuda_graphs: bool = False
+    cuda_graphs: bool = True
     """On CUDA, capture the step's observation/reward/reset work in CUDA graphs around the
-    physics graph (the env's host overhead is otherwise ~1,000 kernel launches per step).
-    Off until checked on a GPU (``tests/test_envs_gpu.py``)."""
+    physics graph (the env's host overhead is otherwise ~1,000 kernel launches per step; about
+    2x the env throughput on an H100). No effect on the CPU. Checked against the eager step by
+    ``tests/test_envs_gpu.py``."""
     rewards: RewardConfig = field(default_factory=RewardConfig)
     relaxation: RelaxationConfig = field(default_factory=RelaxationConfig)
     position_correction: PositionCorrectionConfig = field(default_factory=PositionCorrectionConfig)

@@ -77,10 +77,6 @@ class TrainerConfig:
     observation is the next step's root one and the last step's comes from the collector, which
     halves the rollout's memory. Needs an env with native auto-reset (NaN next observations at
     done steps)."""
-    cuda_graph_policy: bool = False
-    """On CUDA, replay the acting policy's forward (normalisation, actor, sampling) from a CUDA
-    graph during collection (``tensordict.nn.CudaGraphModule``). Off until checked on a GPU
-    (``tests/test_rl_gpu.py``)."""
     normalize_observations: bool = True
     """Normalise observations with running mean/variance (saved in checkpoints)."""
     normalize_keys: list[str] | None = None

@@ -293,4 +293,4 @@ class PPOUpdate:
         self.lr = float(state["lr"])
         for group in self.optimizer.param_groups:
             group["lr"] = self.lr
-        self.generator.set_state(state["generator"])
+        self.generator.set_state(state["generator"].cpu())

@@ -137,7 +137,7 @@ class ToyReachEnv(EnvBase):
         self.pos = state["pos"].to(self.device)
         self.target = state["target"].to(self.device)
         self.step_count = state["step_count"].to(self.device)
-        self.rng.set_state(state["rng"])
+        self.rng.set_state(state["rng"].cpu())
         self._resume_pending = True
 
 

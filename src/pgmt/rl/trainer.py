@@ -220,9 +220,6 @@ class Trainer:
         n = self.env.batch_size[0]
         # No policy_device: the collector must act with the very modules PPO updates (with a
         # policy device set it deep-copies the policy when a device compares unequal).
-        on_cuda = self.device.type == "cuda"
-        # weights and normaliser statistics change in place, so a policy graph sees the updates
-        graph = self.cfg.cuda_graph_policy and on_cuda
         self._collector = Collector(
             self.env,
             self.policy(),
@@ -236,7 +233,6 @@ class Trainer:
             # (and no side stream plus event wait around it)
             return_same_td=True,
             no_cuda_sync=True,
-            cudagraph_policy={"warmup": 2} if graph else False,  # on the policy's device
             compact_obs=self.cfg.compact_rollout,
         )
         self._collector_iter = iter(self._collector)

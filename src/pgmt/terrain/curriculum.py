@@ -212,7 +212,7 @@ class TerrainCurriculum:
         self.family.copy_(state["family"].to(self.device))
         self.level.copy_(state["level"].to(self.device))
         self.col.copy_(state["col"].to(self.device))
-        self._gen.set_state(state["generator"])
+        self._gen.set_state(state["generator"].cpu())
 
 
 def _selection(env_ids: Tensor, device: torch.device) -> Tensor:
