@@ -12,13 +12,14 @@ from pgmt.rl.rundir import write_run_info
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
-def _rec(it, wall, steps, length, timeout, level, **returns):
+def _rec(it, wall, steps, length, timeout, level, failure=None, **returns):
     record = {
         "iteration": it,
         "env_steps": steps,
         "stage": "stage1",
         "episode/length_mean": length,
         "episode/timeout_rate": timeout,
+        "episode/failure_rate": failure,
         "curriculum/terrain_level_mean": level,
         "time/wall_s": wall,
         "perf/s_per_iteration": 1.0,
@@ -45,7 +46,7 @@ def runs(tmp_path):
             _rec(2, 60.0, 200, None, None, 0.5, tracking=None, regularization=-0.4),
             _rec(3, 90.0, 300, 999.0, 0.9, 9.0, tracking=9.0, regularization=9.0),  # lost
             _rec(4, 120.0, 400, 999.0, 0.9, 9.0, tracking=9.0, regularization=9.0),  # lost
-            _rec(3, 72.0, 300, 75.0, 0.25, 1.0, tracking=2.0, regularization=-0.25),
+            _rec(3, 72.0, 300, 75.0, 0.25, 1.0, 0.5, tracking=2.0, regularization=-0.25),
             _rec(4, 84.0, 400, 100.0, 0.5, 1.5, tracking=3.0, regularization=-0.125),
         ],
     )
@@ -65,14 +66,14 @@ def runs(tmp_path):
 # stage 2 starts at 84: +6 s x 2 GPUs = 96, then +9 s x 4 GPUs = 132. Minutes = /60.
 # Episode length: control steps x 0.02 s.
 EXPECTED = [
-    "stage,iteration,env_steps,gpu_minutes,episode_length_s,timeout_rate,terrain_level,"
-    "return_perception,return_regularization,return_tracking",
-    "pre,1,100,0.5,1.0,0.0,0.0,,-0.5,1.0",
-    "pre,2,200,1.0,,,0.5,,-0.4,",
-    "pre,3,300,1.2,1.5,0.25,1.0,,-0.25,2.0",
-    "pre,4,400,1.4,2.0,0.5,1.5,,-0.125,3.0",
-    "perc,1,50,1.6,0.5,0.0,2.0,0.5,,",
-    "perc,2,100,2.2,3.0,1.0,2.5,0.75,,4.0",
+    "stage,iteration,env_steps,gpu_minutes,episode_length_s,timeout_rate,failure_rate,"
+    "terrain_level,return_perception,return_regularization,return_tracking",
+    "pre,1,100,0.5,1.0,0.0,,0.0,,-0.5,1.0",
+    "pre,2,200,1.0,,,,0.5,,-0.4,",
+    "pre,3,300,1.2,1.5,0.25,0.5,1.0,,-0.25,2.0",
+    "pre,4,400,1.4,2.0,0.5,,1.5,,-0.125,3.0",
+    "perc,1,50,1.6,0.5,0.0,,2.0,0.5,,",
+    "perc,2,100,2.2,3.0,1.0,,2.5,0.75,,4.0",
 ]
 
 
@@ -117,7 +118,7 @@ def test_figure_axes_gaps_and_boundary(runs, tmp_path):
     assert [ax.get_title() for ax in axes] == [
         "episode length (s)",
         "return per group",
-        "timeout rate",
+        "timeout and failure rate",
         "curriculum terrain level",
     ]
     length_ax, return_ax = axes[0], axes[1]
@@ -129,6 +130,10 @@ def test_figure_axes_gaps_and_boundary(runs, tmp_path):
     assert [t.get_text() for t in length_ax.texts] == ["perc"]
     group_lines = [ln.get_label() for ln in return_ax.lines if not ln.get_label().startswith("_")]
     assert group_lines == ["perception", "regularization", "tracking"]
+    rate_ax = axes[2]
+    timeout, failure = rate_ax.lines[:2]
+    assert [timeout.get_label(), failure.get_label()] == ["timeout", "failure"]
+    assert list(failure.get_ydata())[2] == 0.5 and rate_ax.get_legend() is not None
 
 
 def test_cli_writes_png_and_csv(runs, tmp_path, capsys):
@@ -162,4 +167,5 @@ def test_missing_wall_time_is_a_gap(tmp_path):
     rows = curve_rows([a, b], labels=["a", "b"])
     assert [r["gpu_minutes"] for r in rows] == [1.0, None, 3.0]
     fig = plot_curves(rows)
-    assert list(fig.get_axes()[2].lines[1].get_xdata()) == [1.0, 1.0]  # last known x of "a"
+    boundary = fig.get_axes()[3].lines[1]  # the terrain-level curve, then the stage boundary
+    assert list(boundary.get_xdata()) == [1.0, 1.0]  # last known x of "a"

@@ -13,7 +13,7 @@ from omegaconf import OmegaConf
 
 from pgmt.config import ConfigError
 from pgmt.run import conf_dir, run
-from pgmt.runconfig import parse, pretrain_key
+from pgmt.runconfig import RETIRED_KEYS, default_mapping, parse, parse_saved, pretrain_key
 
 ROWS = sorted(p.stem for p in (conf_dir() / "ablation").glob("*.yaml"))
 
@@ -57,6 +57,19 @@ def test_unknown_keys_and_values_fail_with_a_clear_message():
         _compose(["model.terrain.encoder=lidar"])
     with pytest.raises(ConfigError, match="task=eval needs checkpoint"):
         _compose(["task=eval"])
+
+
+def test_saved_configs_drop_retired_keys_only():
+    saved = default_mapping()
+    saved["trainer"]["cuda_graph_policy"] = False  # written by a checkpoint of 2026-12-12
+    assert "trainer.cuda_graph_policy" in RETIRED_KEYS
+    with pytest.raises(ConfigError, match="trainer.cuda_graph_policy"):
+        parse(saved)  # a command line or config file naming it is still refused
+    assert parse_saved(saved) == parse(default_mapping())
+    assert "cuda_graph_policy" in saved["trainer"]  # the caller's mapping is left as it was
+    saved["trainer"]["warp_speed"] = 9
+    with pytest.raises(ConfigError, match="trainer.warp_speed"):
+        parse_saved(saved)
 
 
 @pytest.fixture(scope="module")

@@ -7,8 +7,8 @@
 # TRAIN_S > 0 trains for that many seconds, resuming RUN when it holds a checkpoint; STAGE and
 # EXTRA pass a stage and extra Hydra overrides; LAUNCH is the launcher (default `python`, e.g.
 # "python -m torch.distributed.run --standalone --nproc_per_node=1").
-# Results go under $OUT (at most 8 files). To continue a run on a fresh machine, carry RUN and
-# runs/cache (the recovery pool; building it there costs ~3 min).
+# Results go under $OUT (at most 8 files). To continue a run on a fresh machine, carry RUN (and
+# runs/cache, the recovery pool, to reuse it rather than build it again).
 set -uo pipefail
 export PYTHONPATH=$PWD/.devkit/site:$PWD/src:${PYTHONPATH:-}
 export WARP_CACHE_PATH=$PWD/.devkit/warp-cache

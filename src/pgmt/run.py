@@ -26,7 +26,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from pgmt.config import to_mapping
 from pgmt.rl.distributed import get_dist_info, init_distributed
-from pgmt.runconfig import RunConfig, default_mapping, parse, pretrain_key
+from pgmt.runconfig import RunConfig, default_mapping, parse, parse_saved, pretrain_key
 
 log = logging.getLogger("pgmt.run")
 DONE_FILE = "stage_done.json"
@@ -271,7 +271,7 @@ def load_eval_policy(state: dict[str, Any], env):
     from pgmt.rl.normalizer import NormalizedModule, ObservationNormalizer
 
     stage = state["stage"]
-    trained = parse(state["config"])
+    trained = parse_saved(state["config"])
     backbone = state["model"]["critic_head.backbone.0.weight"]  # [hidden, P + D]
     model_cfg = dataclasses.replace(
         trained.model,
@@ -308,7 +308,7 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
     state = load_checkpoint(checkpoint, map_location=cfg.device)
     if "config" not in state or "stage" not in state:
         raise ValueError(f"{checkpoint} is not a pgmt training checkpoint (no stage/config)")
-    trained = parse(state["config"])
+    trained = parse_saved(state["config"])
     # the protocol's env: the trained observation layout, the protocol's terrain and seeds,
     # specs instead of samplers, no recovery starts, and a time-out beyond the horizon
     env_cfg = dataclasses.replace(

@@ -111,6 +111,30 @@ def parse(mapping: Mapping[str, Any]) -> RunConfig:
     return from_mapping(RunConfig, data)
 
 
+RETIRED_KEYS: dict[str, str] = {
+    "trainer.cuda_graph_policy": "2026-12-12: TorchRL's policy CUDA graph failed its GPU check",
+}
+"""Dotted config keys that older checkpoints may still hold -> when and why they went. None of
+them changed what a checkpoint's weights mean."""
+
+
+def parse_saved(mapping: Mapping[str, Any]) -> RunConfig:
+    """The typed run config stored in a checkpoint, minus keys retired since it was written
+    (``RETIRED_KEYS``); any other unknown key is still an error."""
+    data = dict(mapping)
+    for dotted in RETIRED_KEYS:
+        *parents, leaf = dotted.split(".")
+        node: Any = data
+        for part in parents:
+            if not isinstance(node.get(part), Mapping):
+                break
+            node[part] = dict(node[part])  # copy down the path: the caller's mapping stays
+            node = node[part]
+        else:
+            node.pop(leaf, None)
+    return parse(data)
+
+
 def pretrain_key(cfg: RunConfig) -> str:
     """Identity of the stage-1 run a config asks for: everything that shapes stage 1.
 

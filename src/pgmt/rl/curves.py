@@ -18,7 +18,8 @@ increase, the earlier records with iteration >= the new one are dropped: the las
 iteration is kept and only the resumed timeline counts for time.
 
 Panels: episode length in seconds (``episode/length_mean`` control steps x 0.02 s), return per
-reward group, timeout rate, curriculum terrain level. ``None``/NaN values are gaps. Env steps
+reward group, timeout and failure rate (shares of the episodes ended in an iteration; the rest
+reached their clip's end), curriculum terrain level. ``None``/NaN values are gaps. Env steps
 (as logged, per stage) are in the CSV.
 """
 
@@ -44,13 +45,14 @@ BASE_COLUMNS = (
     "gpu_minutes",
     "episode_length_s",
     "timeout_rate",
+    "failure_rate",
     "terrain_level",
 )
-PANELS = (  # (title, CSV column or None for the return columns)
-    ("episode length (s)", "episode_length_s"),
+PANELS = (  # (title, CSV columns; None: the return columns)
+    ("episode length (s)", ("episode_length_s",)),
     ("return per group", None),
-    ("timeout rate", "timeout_rate"),
-    ("curriculum terrain level", "terrain_level"),
+    ("timeout and failure rate", ("timeout_rate", "failure_rate")),
+    ("curriculum terrain level", ("terrain_level",)),
 )
 
 
@@ -124,6 +126,7 @@ def curve_rows(
                 "gpu_minutes": None if wall_s is None else (offset_gpu_s + gpu_s) / 60.0,
                 "episode_length_s": None if length is None else length * control_dt_s,
                 "timeout_rate": _number(r.get("episode/timeout_rate")),
+                "failure_rate": _number(r.get("episode/failure_rate")),
                 "terrain_level": _number(r.get("curriculum/terrain_level_mean")),
             }
             for key, value in r.items():
@@ -176,10 +179,12 @@ def plot_curves(rows: Sequence[dict[str, Any]], png: str | Path | None = None):
             boundaries.append((last_x, row["stage"]))
         last_x = last_x if math.isnan(x[i]) else x[i]
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True, constrained_layout=True)
-    for ax, (title, name) in zip(axes.flat, PANELS, strict=True):
-        names = [name] if name else [n for n in columns(rows) if n.startswith("return_")]
+    for ax, (title, names) in zip(axes.flat, PANELS, strict=True):
+        legend = names is None or len(names) > 1
+        names = names or [n for n in columns(rows) if n.startswith("return_")]
         for n in names:
-            ax.plot(x, series(n), marker=".", markersize=3, label=n.removeprefix("return_"))
+            label = n.removeprefix("return_").removesuffix("_rate")
+            ax.plot(x, series(n), marker=".", markersize=3, label=label)
         for bx, label in boundaries:
             ax.axvline(bx, color="gray", linestyle="--", linewidth=1)
             ax.annotate(
@@ -192,7 +197,7 @@ def plot_curves(rows: Sequence[dict[str, Any]], png: str | Path | None = None):
                 color="gray",
             )
         ax.set_title(title)
-        if name is None and names:
+        if legend and names:
             ax.legend(fontsize=8)
     for ax in axes[1]:
         ax.set_xlabel("cumulative GPU-minutes")
