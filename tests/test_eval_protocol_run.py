@@ -35,10 +35,10 @@ def trained(tmp_path_factory) -> dict[str, Path]:
     return out
 
 
-def _evaluate(checkpoint: Path, out_dir: Path, spy: list | None = None) -> dict:
+def _evaluate(checkpoint: Path, out_dir: Path, spy: list | None = None, batch: int = 3) -> dict:
     cfg = _compose([
         "train=smoke", "task=eval", f"checkpoint={checkpoint}", "eval.horizon_s=0.5",
-        "eval.episodes_per_cell=2", "eval.batch_size=3", f"cache_dir={out_dir}/cache",
+        "eval.episodes_per_cell=2", f"eval.batch_size={batch}", f"cache_dir={out_dir}/cache",
     ])  # fmt: skip
     if spy is not None:
         from pgmt.envs.tracking_env import TrackingEnv
@@ -77,6 +77,15 @@ def test_two_policies_get_identical_episodes_and_the_same_policy_identical_resul
         assert a1["episodes"][key] == a2["episodes"][key], key
     # different policies behave differently on those same episodes
     assert a1["episodes"]["joint_rmse_rad"] != b["episodes"]["joint_rmse_rad"]
+    # a batch larger than the protocol: one env per episode (8), the same outcomes (the
+    # policy's matmuls of another batch size round differently in the last bits)
+    specs_big = []
+    big = _evaluate(trained["seed0"], tmp_path / "big", specs_big, batch=64)
+    assert len(specs_big) == 1 and len(specs_big[0]["clip_ids"]) == 8
+    for key in ("completed", "length_steps"):
+        assert big["episodes"][key] == a1["episodes"][key], key
+    for key in ("body_pos_err_m", "joint_rmse_rad"):
+        assert big["episodes"][key] == pytest.approx(a1["episodes"][key], rel=1e-4), key
 
 
 def test_a_row_ends_with_evaluation_and_appears_in_the_rebuilt_table(tmp_path):

@@ -319,7 +319,9 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
             trained.env.terminations, horizon_s=ev.horizon_s + 1.0, end_of_clip="hold"
         ),
     )
-    eval_cfg = with_num_envs(dataclasses.replace(cfg, env=env_cfg), ev.batch_size)
+    num_episodes = len(ev.families) * len(ev.levels) * ev.episodes_per_cell
+    eval_cfg = with_num_envs(dataclasses.replace(cfg, env=env_cfg),
+                             min(ev.batch_size, num_episodes))  # fmt: skip
     env = build_env(eval_cfg, "inject", motions, seed=ev.protocol_seed)
     policy = load_eval_policy(state, env)
     horizon_steps = round(ev.horizon_s / env.dt)
