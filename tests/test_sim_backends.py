@@ -555,3 +555,18 @@ def test_bad_inputs_raise(sim):
     mask[1] = True
     with pytest.raises(ValueError, match="friction"):  # checked on the CPU by default
         sim.set_friction(mask, torch.tensor([1.0, -1.0, 1.0, 1.0]))
+
+
+def test_index_check_memo_sees_in_place_changes(sim):
+    """An index tensor that passed is not re-read when passed again unchanged, but a change made
+    to it in place (its version counter moves) is checked again."""
+    _fresh(sim)
+    ids = _ids(1, 2)
+    sim.set_friction(ids, torch.ones(2))
+    sim.set_friction(ids, torch.ones(2))  # the same, unmodified tensor: accepted
+    ids[1] = N  # now out of range
+    with pytest.raises(ValueError, match="out of range"):
+        sim.set_friction(ids, torch.ones(2))
+    ids[1] = 1  # now a duplicate
+    with pytest.raises(ValueError, match="duplicates"):
+        sim.set_friction(ids, torch.ones(2))

@@ -22,19 +22,71 @@ def quat_conj(q: Tensor) -> Tensor:
     return torch.cat([q[..., :1], -q[..., 1:]], dim=-1)
 
 
+# Hamilton product a ⊗ b as Σ_m a_m · (signed permutation m of b), summed m = 0..3 in order:
+# component k of term m is a_m · sign · b_j with (j, sign) = _MUL_TERMS[m][k]. These are the terms of the
+# written-out formula (w = aw*bw - ax*bx - ay*by - az*bz, ...) in its order, so the result is
+# bit-identical to it (a - p == a + (-p) in IEEE arithmetic) in ~8 kernels instead of ~30.
+_MUL_TERMS = (  # per term m: (j, sign) of components w, x, y, z
+    ((0, 1), (1, 1), (2, 1), (3, 1)),  # aw * ( bw,  bx,  by,  bz)
+    ((1, -1), (0, 1), (3, -1), (2, 1)),  # ax * (-bx,  bw, -bz,  by)
+    ((2, -1), (3, 1), (0, 1), (1, -1)),  # ay * (-by,  bz,  bw, -bx)
+    ((3, -1), (2, -1), (1, 1), (0, 1)),  # az * (-bz, -by,  bx,  bw)
+)
+# quat_to_matrix: entry e = 2·(p[a] + sign·p[b]) of the products q_i q_j (1 − that on the diagonal)
+_MAT_TERMS = (
+    (10, 15, 1), (6, 3, -1), (7, 2, 1),  # 1-2(yy+zz), 2(xy-wz), 2(xz+wy)
+    (6, 3, 1), (5, 15, 1), (11, 1, -1),  # 2(xy+wz), 1-2(xx+zz), 2(yz-wx)
+    (7, 2, -1), (11, 1, 1), (5, 10, 1),  # 2(xz-wy), 2(yz+wx), 1-2(xx+yy)
+)  # fmt: skip
+_TABLES: dict[tuple, tuple[Tensor, ...]] = {}
+
+
+def _tables(kind: str, conj: bool, like: Tensor) -> tuple[Tensor, ...]:
+    """Index and sign constants of ``kind`` (``mul``/``mat``/``yaw``) on ``like``'s device and dtype,
+    built once per device and dtype (callers must not write to them)."""
+    key = (kind, conj, like.device, like.dtype)
+    out = _TABLES.get(key)
+    if out is None:
+        if kind == "yaw":  # quat_mul_yaw: (z, y, x, w) with signs (−, −, +, +)
+            out = (torch.tensor([3, 2, 1, 0], device=like.device),
+                   torch.tensor([-1.0, -1.0, 1.0, 1.0], dtype=like.dtype, device=like.device))  # fmt: skip
+        elif kind == "mul":  # terms m = 1..3 (term 0 is aw * b)
+            terms = [(m, j, sg) for m in range(1, 4) for j, sg in _MUL_TERMS[m]]
+            # conj(a) ⊗ b: a's vector part negated, i.e. terms m >= 1 flip sign
+            out = (
+                torch.tensor([j for _, j, _ in terms], device=like.device),
+                torch.tensor([-sg if conj else sg for _, _, sg in terms], dtype=like.dtype,
+                             device=like.device),
+            )  # fmt: skip
+        else:
+            out = (
+                torch.tensor([a for a, _, _ in _MAT_TERMS], device=like.device),
+                torch.tensor([b for _, b, _ in _MAT_TERMS], device=like.device),
+                torch.tensor([sg for _, _, sg in _MAT_TERMS], dtype=like.dtype, device=like.device),
+                torch.tensor([k in (0, 4, 8) for k in range(9)], device=like.device),
+            )
+        _TABLES[key] = out
+    return out
+
+
+def _hamilton(a: Tensor, b: Tensor, conj: bool) -> Tensor:
+    perm, sign = _tables("mul", conj, b)
+    bp = torch.index_select(b, -1, perm) * sign  # [..., 12]: signed permutations 1..3 of b
+    t = a[..., 0:1] * b
+    t = t + a[..., 1:2] * bp[..., 0:4]
+    t = t + a[..., 2:3] * bp[..., 4:8]
+    return t + a[..., 3:4] * bp[..., 8:12]
+
+
 def quat_mul(a: Tensor, b: Tensor) -> Tensor:
     """Hamilton product ``a ⊗ b`` (apply ``b`` first, then ``a``); shapes broadcast ``[..., 4]``."""
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack(
-        (
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ),
-        dim=-1,
-    )
+    return _hamilton(a, b, conj=False)
+
+
+def quat_conj_mul(a: Tensor, b: Tensor) -> Tensor:
+    """``quat_conj(a) ⊗ b`` (the rotation from ``a`` to ``b`` in ``a``'s frame), bit-identical to
+    ``quat_mul(quat_conj(a), b)``; shapes broadcast ``[..., 4]``."""
+    return _hamilton(a, b, conj=True)
 
 
 def quat_apply(q: Tensor, v: Tensor) -> Tensor:
@@ -51,17 +103,15 @@ def quat_apply_inverse(q: Tensor, v: Tensor) -> Tensor:
 
 
 def quat_to_matrix(q: Tensor) -> Tensor:
-    """Rotation matrices ``[..., 3, 3]`` of unit quaternions ``[..., 4]`` (columns = rotated axes)."""
-    w, x, y, z = q.unbind(-1)
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz = x * y, x * z, y * z
-    wx, wy, wz = w * x, w * y, w * z
-    rows = (
-        1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
-        2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
-        2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy),
-    )  # fmt: skip
-    return torch.stack(rows, dim=-1).reshape(*q.shape[:-1], 3, 3)
+    """Rotation matrices ``[..., 3, 3]`` of unit quaternions ``[..., 4]`` (columns = rotated axes).
+
+    Entries 1 − 2(yy + zz), 2(xy − wz), ... (row-major) from the products q_i q_j, evaluated as
+    written, in a few batched kernels.
+    """
+    ia, ib, sign, diag = _tables("mat", False, q)
+    p = (q.unsqueeze(-1) * q.unsqueeze(-2)).flatten(-2)  # [..., 16]: q_i * q_j
+    two_s = 2 * (torch.index_select(p, -1, ia) + torch.index_select(p, -1, ib) * sign)
+    return torch.where(diag, 1 - two_s, two_s).unflatten(-1, (3, 3))
 
 
 def matrix_to_quat(m: Tensor) -> Tensor:
@@ -221,9 +271,13 @@ def rotate_about_z(v: Tensor, cos_yaw: Tensor, sin_yaw: Tensor) -> Tensor:
 
 
 def quat_mul_yaw(cos_half: Tensor, sin_half: Tensor, q: Tensor) -> Tensor:
-    """``quat_from_yaw(ψ) ⊗ q`` from ``cos(ψ/2)``, ``sin(ψ/2)`` ``[...]`` and ``q [..., 4]``."""
-    w, x, y, z = q.unbind(-1)
-    c, s = cos_half, sin_half
-    while c.dim() < w.dim():  # e.g. one angle [N] for [N, B] quaternions
-        c, s = c.unsqueeze(-1), s.unsqueeze(-1)
-    return torch.stack((c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w), dim=-1)
+    """``quat_from_yaw(ψ) ⊗ q`` from ``cos(ψ/2)``, ``sin(ψ/2)`` ``[...]`` and ``q [..., 4]``.
+
+    ``c·q + s·(−z, −y, x, w)``: the products and sums of ``(c w − s z, c x − s y, c y + s x,
+    c z + s w)`` in four kernels.
+    """
+    perm, sign = _tables("yaw", False, q)
+    extra = q.dim() - cos_half.dim()  # e.g. one angle [N] for [N, B] quaternions
+    c = cos_half.reshape(*cos_half.shape, *([1] * extra))
+    s = (sin_half.unsqueeze(-1) * sign).reshape(*sin_half.shape, *([1] * (extra - 1)), 4)
+    return q * c + torch.index_select(q, -1, perm) * s

@@ -174,14 +174,15 @@ def privileged(
     )  # [N, 2, 3]
     v_w = torch.cat((rel, err, vel), dim=1)  # [N, 2B + 2, 3]
     v_b = _rotate_inverse_rows(v_w, rot)  # R^T v
-    dq = R.quat_mul(R.quat_conj(state.body_quat_w), state.ref_body_quat_anchored_w)  # [N, B, 4]
-    ori_err = 2.0 * torch.where(dq[..., :1] < 0, -dq[..., 1:], dq[..., 1:])
+    dq = R.quat_conj_mul(state.body_quat_w, state.ref_body_quat_anchored_w)  # [N, B, 4]
+    # 2·(vector part) of the w >= 0 representative: ±2 per body, one multiply
+    ori_err = dq[..., 1:] * torch.where(dq[..., :1] < 0, -2.0, 2.0)
     dt = v_b.dtype
     parts = (
         v_b[:, 2 * b :].reshape(n, 6),  # anchor lin vel b, ang vel b
         -rot[:, 2, :],  # gravity (0, 0, -1) in the anchor frame
         anchor_ori,
-        (state.anchor_height_rel - state.ref_anchor_pos_w[:, 2]).unsqueeze(-1),
+        state.anchor_height_err.unsqueeze(-1),
         anchor_pos_err_h,
         state.joint_pos - state.layout.default_joint_pos,
         state.joint_vel,

@@ -37,6 +37,19 @@ def _index_hash(num: int, device: torch.device) -> Tensor:
     return h
 
 
+_INT_HASH: dict[int, int] = {}
+
+
+def _int_hash(value: int) -> int:
+    """``hash32`` of one integer in [0, 2³²), as a Python int (computed once per value by
+    ``hash32`` itself on the CPU, so it is the same function)."""
+    h = _INT_HASH.get(value)
+    if h is None:
+        h = int(hash32(torch.tensor(value, dtype=torch.long)))
+        _INT_HASH[value] = h
+    return h
+
+
 def counter_hash(seed: Tensor, step: Tensor | int, purpose: int, num: int) -> Tensor:
     """``[N, num]`` int64 hashes of (seed [N], step [N] or int, purpose, index 0..num-1).
 
@@ -46,7 +59,7 @@ def counter_hash(seed: Tensor, step: Tensor | int, purpose: int, num: int) -> Te
         raise TypeError(f"episode seeds must be int64, got {seed.dtype}")
     mix = (purpose * 0x85EBCA77 + 0x165667B1) & _M32
     if isinstance(step, int):
-        sh = hash32(seed.new_full((), (step * 0x9E3779B1 + mix) & _M32))  # no host copy
+        sh = _int_hash((step * 0x9E3779B1 + mix) & _M32)  # a Python int: no device op at all
     else:
         sh = hash32(step * 0x9E3779B1 + mix)
     key = hash32((seed ^ (seed >> 32)) ^ sh)  # [N]
@@ -153,8 +166,10 @@ def push_velocity(seed: Tensor, step: Tensor, cfg: RandomizationConfig) -> Tenso
 
 def observation_noise(seed: Tensor, step: Tensor, scales: Tensor) -> Tensor:
     """``[N, D]`` uniform noise in [−scale, scale) per element, ``scales [D]``."""
-    u = counter_uniform(seed, step, PURPOSE["obs_noise"], scales.shape[0])
-    return symmetric(u, 1.0) * scales
+    h = counter_hash(seed, step, PURPOSE["obs_noise"], scales.shape[0])
+    # symmetric(uniform(h), 1.0) in one pass: 2·(k·2⁻²⁴) = k·2⁻²³ exactly (k < 2²⁴), × 1.0 is
+    # the identity, so the values are the same bits
+    return ((h >> 8).to(torch.float32) * (1.0 / (1 << 23)) - 1.0) * scales
 
 
 def training_episode_seed(base_seed: int, env_ids: Tensor, episode_index: Tensor) -> Tensor:

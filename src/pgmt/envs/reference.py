@@ -15,6 +15,7 @@ import torch
 from torch import Tensor
 
 from pgmt import rotations as R
+from pgmt.envs.relaxation import rotate_xy, rotate_xy_cs
 
 
 @dataclass
@@ -40,6 +41,21 @@ class ReferenceSample(ReferenceFrame):
     fut_root_quat_w: Tensor  # [N, K, 4]
     fut_root_lin_vel_w: Tensor  # [N, K, 3]
     root_rot_w: Tensor  # [N, 3, 3] rotation matrix of the current root (anchor) orientation
+    root_yaw: Tensor  # [N] heading ψ (rad) of the current root
+    root_inv_heading_cs: Tensor  # [N, 2] cos(−ψ), sin(−ψ) of the current root
+    root_vel_xy_round_trip_w: Tensor  # [N, 2] current planar root velocity turned by −ψ, then ψ
+    fut_root_lin_vel_h: Tensor  # [N, K, 2] planar root velocity in each frame's own heading frame
+
+
+def heading_fields(root_quat_w: Tensor, root_lin_vel_w: Tensor) -> tuple[Tensor, ...]:
+    """Per-frame heading quantities of root orientations ``[..., 4]`` and velocities ``[..., 3]``:
+    ψ ``[...]``, cos(−ψ) and sin(−ψ) ``[...]``, the planar velocity in the heading frame
+    ``[..., 2]`` and that turned back by ψ ``[..., 2]`` (element-wise: a frame's values do not
+    depend on which other frames are computed with it, so they can be tabulated once)."""
+    yaw = R.yaw_from_quat(root_quat_w)
+    c_inv, s_inv = torch.cos(-yaw), torch.sin(-yaw)
+    vel_h = rotate_xy_cs(root_lin_vel_w[..., :2], c_inv, s_inv)
+    return yaw, c_inv, s_inv, vel_h, rotate_xy(vel_h, yaw)
 
 
 class ReferenceReader:
@@ -50,12 +66,20 @@ class ReferenceReader:
         self.num_future = num_future
         self.integer = abs(frames_per_step - round(frames_per_step)) < 1e-6 and frames_per_step >= 1
         # future frames at t + 2^k - 1 *control steps*, i.e. (2^k - 1) * frames_per_step frames
-        offsets = motions.future_offsets(num_future)  # [K] long
+        offsets = motions.future_offsets(num_future)  # [K] long; offsets[0] = 0: frame t
         self.offsets = offsets * int(round(frames_per_step)) if self.integer else None
         self.offsets_f = offsets.to(torch.float32) * float(frames_per_step)  # [K]
-        self._root_quat = motions.body_quat_w[:, 0].contiguous()  # [F, 4]
-        self._root_lin_vel = motions.body_lin_vel_w[:, 0].contiguous()  # [F, 3]
-        self._root_rot = R.quat_to_matrix(self._root_quat)  # [F, 3, 3], computed once
+        root_quat = motions.body_quat_w[:, 0]  # [F, 4]
+        root_lin_vel = motions.body_lin_vel_w[:, 0]  # [F, 3]
+        yaw, c_inv, s_inv, vel_h, vel_rt = heading_fields(root_quat, root_lin_vel)
+        # per-frame root tables, computed once, one gather each per step: the current frame's
+        # [F, 14] (rotation matrix 9, ψ, cos(−ψ), sin(−ψ), round-trip planar velocity 2) and
+        # the future frames' [F, 9] (quaternion 4, linear velocity 3, heading-frame velocity 2)
+        self._root_now = torch.cat(
+            (R.quat_to_matrix(root_quat).flatten(-2), torch.stack((yaw, c_inv, s_inv), -1), vel_rt),
+            -1,
+        )
+        self._root_fut = torch.cat((root_quat, root_lin_vel, vel_h), -1)
 
     def read_frame(self, clip_ids: Tensor, frames: Tensor) -> ReferenceFrame:
         """The fields of ``read(clip_ids, frames)`` at the current frame that a reset needs
@@ -66,9 +90,10 @@ class ReferenceReader:
             return ReferenceFrame(c.body_pos_w, c.body_quat_w, c.body_lin_vel_w,
                                   c.body_ang_vel_w, c.joint_pos, c.joint_vel,
                                   c.contacts)  # fmt: skip
-        last = m.num_frames[clip_ids] - 1
+        last = torch.index_select(m.num_frames, 0, clip_ids) - 1
         return self._gather_frame(
-            m.offsets[clip_ids] + torch.minimum(frames.long(), last).clamp_min(0)
+            torch.index_select(m.offsets, 0, clip_ids)
+            + torch.minimum(frames.long(), last).clamp_min(0)
         )
 
     def _gather_frame(self, g: Tensor) -> ReferenceFrame:
@@ -94,27 +119,44 @@ class ReferenceReader:
             fut_frames = frames.to(torch.float32).unsqueeze(-1) + self.offsets_f  # [N, K]
             ids = clip_ids.unsqueeze(-1).expand(n, k).reshape(-1)
             fut = m.query(ids, fut_frames.reshape(-1)).reshape(n, k)
+            fut_vel = fut.body_lin_vel_w[:, :, 0]
+            yaw, c_inv, s_inv, vel_h, _ = heading_fields(fut.root_quat_w, fut_vel)
             return ReferenceSample(
                 cur.body_pos_w, cur.body_quat_w, cur.body_lin_vel_w, cur.body_ang_vel_w,
                 cur.joint_pos, cur.joint_vel, cur.contacts, cur.at_end,
-                fut.joint_pos, fut.joint_vel, fut.root_quat_w, fut.body_lin_vel_w[:, :, 0],
-                R.quat_to_matrix(cur.root_quat_w),
+                fut.joint_pos, fut.joint_vel, fut.root_quat_w, fut_vel,
+                R.quat_to_matrix(cur.root_quat_w), yaw[:, 0],
+                torch.stack((c_inv[:, 0], s_inv[:, 0]), -1), rotate_xy(vel_h[:, 0], yaw[:, 0]),
+                vel_h,
             )  # fmt: skip
-        last = m.num_frames[clip_ids] - 1  # [N]
+        last = torch.index_select(m.num_frames, 0, clip_ids) - 1  # [N]
         f = frames.long()
         at_end = f >= last
         fk = torch.minimum(f.unsqueeze(-1) + self.offsets, last.unsqueeze(-1)).clamp_min(0)
-        g = m.offsets[clip_ids].unsqueeze(-1) + fk  # [N, K] global frame indices
+        g = torch.index_select(m.offsets, 0, clip_ids).unsqueeze(-1) + fk  # [N, K] global frames
         g0 = g[:, 0]
         gf = g.reshape(-1)
         sel = torch.index_select
-        cur = self._gather_frame(g0)
+        now = sel(self._root_now, 0, g0)  # [N, 14]
+        fut = sel(self._root_fut, 0, gf).view(*g.shape, 9)  # [N, K, 9]
+        fut_joint_pos = sel(m.joint_pos, 0, gf).view(*g.shape, -1)
+        fut_joint_vel = sel(m.joint_vel, 0, gf).view(*g.shape, -1)
         return ReferenceSample(
-            **vars(cur),
+            body_pos_w=sel(m.body_pos_w, 0, g0),
+            body_quat_w=sel(m.body_quat_w, 0, g0),
+            body_lin_vel_w=sel(m.body_lin_vel_w, 0, g0),
+            body_ang_vel_w=sel(m.body_ang_vel_w, 0, g0),
+            joint_pos=fut_joint_pos[:, 0],  # future frame 0 (offset 0) is the current frame
+            joint_vel=fut_joint_vel[:, 0],
+            contacts=sel(m.contacts, 0, g0),
             at_end=at_end,
-            fut_joint_pos=sel(m.joint_pos, 0, gf).view(*g.shape, -1),
-            fut_joint_vel=sel(m.joint_vel, 0, gf).view(*g.shape, -1),
-            fut_root_quat_w=sel(self._root_quat, 0, gf).view(*g.shape, 4),
-            fut_root_lin_vel_w=sel(self._root_lin_vel, 0, gf).view(*g.shape, 3),
-            root_rot_w=sel(self._root_rot, 0, g0),
+            fut_joint_pos=fut_joint_pos,
+            fut_joint_vel=fut_joint_vel,
+            fut_root_quat_w=fut[..., 0:4],
+            fut_root_lin_vel_w=fut[..., 4:7],
+            root_rot_w=now[:, 0:9].unflatten(-1, (3, 3)),
+            root_yaw=now[:, 9],
+            root_inv_heading_cs=now[:, 10:12],
+            root_vel_xy_round_trip_w=now[:, 12:14],
+            fut_root_lin_vel_h=fut[..., 7:9],
         )

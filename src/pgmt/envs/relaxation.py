@@ -94,7 +94,12 @@ def planar_error_heading(
 
 def rotate_xy(v_xy: Tensor, yaw: Tensor) -> Tensor:
     """Planar vectors ``[..., 2]`` rotated by ``yaw [...]`` (rad) about z."""
-    c, s = torch.cos(yaw), torch.sin(yaw)
+    return rotate_xy_cs(v_xy, torch.cos(yaw), torch.sin(yaw))
+
+
+def rotate_xy_cs(v_xy: Tensor, cos_yaw: Tensor, sin_yaw: Tensor) -> Tensor:
+    """`rotate_xy` from the angle's ``cos_yaw``, ``sin_yaw [...]`` (e.g. tabulated once)."""
+    c, s = cos_yaw, sin_yaw
     x, y = v_xy[..., 0], v_xy[..., 1]
     return torch.stack((c * x - s * y, s * x + c * y), dim=-1)
 

@@ -40,66 +40,66 @@ def upper_link_pos(state: TrackingState, std: float = 0.3) -> Tensor:
 
     std 0.3 m (BeyondMimic's body-position kernel).
     """
-    return _kernel(state.body_pos_err[:, state.layout.upper_bodies].square().mean(-1), std)
+    return _kernel(state.body_pos_err[:, state.layout.sel("upper_bodies")].square().mean(-1), std)
 
 
 def upper_link_ori(state: TrackingState, std: float = 0.4) -> Tensor:
     """exp(−mean_b θ_b² / std²), θ_b the geodesic angle (rad) to the reference link; std 0.4 rad."""
-    return _kernel(state.body_ori_err[:, state.layout.upper_bodies].square().mean(-1), std)
+    return _kernel(state.body_ori_err[:, state.layout.sel("upper_bodies")].square().mean(-1), std)
 
 
 def upper_link_lin_vel(state: TrackingState, std: float = 1.0) -> Tensor:
     """exp(−mean_b ‖v_b − v̂_b‖² / std²) (m/s) over upper-body links; std 1.0 m/s."""
-    return _kernel(state.body_lin_vel_err_sq[:, state.layout.upper_bodies].mean(-1), std)
+    return _kernel(state.body_lin_vel_err_sq[:, state.layout.sel("upper_bodies")].mean(-1), std)
 
 
 def upper_link_ang_vel(state: TrackingState, std: float = 3.14) -> Tensor:
     """exp(−mean_b ‖ω_b − ω̂_b‖² / std²) (rad/s) over upper-body links; std 3.14 rad/s."""
-    return _kernel(state.body_ang_vel_err_sq[:, state.layout.upper_bodies].mean(-1), std)
+    return _kernel(state.body_ang_vel_err_sq[:, state.layout.sel("upper_bodies")].mean(-1), std)
 
 
 def upper_joint_pos(state: TrackingState, std: float = 0.5) -> Tensor:
     """exp(−mean_j (q_j − q̂_j)² / std²) (rad) over upper-body joints; std 0.5 rad (our choice)."""
-    return _kernel(state.joint_pos_err[:, state.layout.upper_joints].square().mean(-1), std)
+    return _kernel(state.joint_pos_err[:, state.layout.sel("upper_joints")].square().mean(-1), std)
 
 
 def upper_joint_vel(state: TrackingState, std: float = 5.0) -> Tensor:
     """exp(−mean_j (q̇_j − q̂̇_j)² / std²) (rad/s) over upper joints; std 5 rad/s (our choice)."""
-    return _kernel(state.joint_vel_err_sq[:, state.layout.upper_joints].mean(-1), std)
+    return _kernel(state.joint_vel_err_sq[:, state.layout.sel("upper_joints")].mean(-1), std)
 
 
 # ---- lower body (TA = terrain-aware relaxation) ----------------------------------------------
 def lower_ta_link_pos(state: TrackingState, std: float = 0.3) -> Tensor:
     """exp(−mean_b ê_b² / std²), ê_b = max(0, ‖p_b − p̂_b‖ − shift_b) (m), lower-body links."""
-    err = _relaxed(state.body_pos_err[:, state.layout.lower_bodies], state, "link_pos")
+    err = _relaxed(state.body_pos_err[:, state.layout.sel("lower_bodies")], state, "link_pos")
     return _kernel(err.square().mean(-1), std)
 
 
 def lower_ta_link_ori(state: TrackingState, std: float = 0.4) -> Tensor:
     """exp(−mean_b ê_b² / std²), ê_b = max(0, θ_b − shift_b) (rad), lower-body links."""
-    err = _relaxed(state.body_ori_err[:, state.layout.lower_bodies], state, "link_ori")
+    err = _relaxed(state.body_ori_err[:, state.layout.sel("lower_bodies")], state, "link_ori")
     return _kernel(err.square().mean(-1), std)
 
 
 def lower_link_lin_vel(state: TrackingState, std: float = 1.0) -> Tensor:
     """exp(−mean_b ‖v_b − v̂_b‖² / std²) (m/s) over lower-body links (strict); std 1.0 m/s."""
-    return _kernel(state.body_lin_vel_err_sq[:, state.layout.lower_bodies].mean(-1), std)
+    return _kernel(state.body_lin_vel_err_sq[:, state.layout.sel("lower_bodies")].mean(-1), std)
 
 
 def lower_link_ang_vel(state: TrackingState, std: float = 3.14) -> Tensor:
     """exp(−mean_b ‖ω_b − ω̂_b‖² / std²) (rad/s) over lower-body links (strict); std 3.14 rad/s."""
-    return _kernel(state.body_ang_vel_err_sq[:, state.layout.lower_bodies].mean(-1), std)
+    return _kernel(state.body_ang_vel_err_sq[:, state.layout.sel("lower_bodies")].mean(-1), std)
 
 
 def lower_ta_joint_pos(state: TrackingState, std: float = 0.5) -> Tensor:
     """exp(−mean_j ê_j² / std²), ê_j = max(0, |q_j − q̂_j| − shift_j) (rad), lower joints."""
-    err = _relaxed(state.joint_pos_err[:, state.layout.lower_joints], state, "joint_pos")
+    err = _relaxed(state.joint_pos_err[:, state.layout.sel("lower_joints")], state, "joint_pos")
     return _kernel(err.square().mean(-1), std)
 
 
 def lower_joint_vel(state: TrackingState, std: float = 5.0) -> Tensor:
     """exp(−mean_j (q̇_j − q̂̇_j)² / std²) (rad/s) over lower-body joints; std 5 rad/s."""
-    return _kernel(state.joint_vel_err_sq[:, state.layout.lower_joints].mean(-1), std)
+    return _kernel(state.joint_vel_err_sq[:, state.layout.sel("lower_joints")].mean(-1), std)
 
 
 # ---- auxiliary --------------------------------------------------------------------------------
@@ -134,7 +134,7 @@ def floating_anchor_pos(state: TrackingState, std: float = 0.3) -> Tensor:
     term's job) and with the ground in z; the reference motion is on flat ground at z = 0.
     std 0.3 m (our choice, BeyondMimic's anchor-position width).
     """
-    dh = state.anchor_height_rel - state.ref_anchor_pos_w[:, 2]
+    dh = state.anchor_height_err
     return _kernel(dh.square(), std)
 
 
@@ -170,9 +170,8 @@ def ee_acc_mismatch(state: TrackingState) -> Tensor:
     """
     if state.prev_ee_lin_vel_w is None or state.prev_ref_ee_lin_vel_w is None:
         return torch.zeros_like(state.anchor_pos_w[:, 0])
-    ee = state.layout.end_effectors
-    acc = (state.body_lin_vel_w[:, ee] - state.prev_ee_lin_vel_w) / state.dt  # [N, E, 3]
-    ref_acc = (state.ref_body_lin_vel_w[:, ee] - state.prev_ref_ee_lin_vel_w) / state.dt
+    acc = (state.ee_lin_vel_w - state.prev_ee_lin_vel_w) / state.dt  # [N, E, 3]
+    ref_acc = (state.ref_ee_lin_vel_w - state.prev_ref_ee_lin_vel_w) / state.dt
     ref_acc = state.rotate_heading(ref_acc)
     return (acc - ref_acc).square().sum(-1).sum(-1)
 
@@ -196,7 +195,7 @@ def _body_forces(state: TrackingState, ids: Tensor) -> Tensor:
             "this reward term needs state.body_contact_force_w [N, B, 3] "
             "(the simulator's body_contact_force_w)"
         )
-    return f[:, ids]
+    return torch.index_select(f, 1, ids)
 
 
 def undesired_contact(state: TrackingState, threshold: float = 1.0) -> Tensor:

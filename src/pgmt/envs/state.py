@@ -25,6 +25,19 @@ from torch import Tensor
 from pgmt import rotations as R
 
 
+def index_or_slice(ids: Tensor) -> slice | Tensor:
+    """``ids [M]`` as a basic slice when they are consecutive and ascending (indexing with it
+    makes a view, no gather kernel), else ``ids`` itself. Reads ``ids`` on the host: call it
+    once, at construction."""
+    v = [int(i) for i in ids.tolist()]
+    if v and v == list(range(v[0], v[0] + len(v))):
+        return slice(v[0], v[0] + len(v))
+    return ids
+
+
+_SLICED_GROUPS = ("upper_bodies", "lower_bodies", "upper_joints", "lower_joints")
+
+
 @dataclass(frozen=True, eq=False)
 class BodyLayout:
     """Index tensors and per-joint constants of the robot, on the env's device.
@@ -54,6 +67,17 @@ class BodyLayout:
     """[J, 2] soft joint position limits (rad): lower, upper."""
     default_joint_pos: Tensor
     """[J] default joint positions (rad)."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "_sel", {name: index_or_slice(getattr(self, name)) for name in _SLICED_GROUPS}
+        )
+
+    def sel(self, group: str) -> slice | Tensor:
+        """Index group ``group`` (``upper_bodies``, ``lower_bodies``, ``upper_joints``,
+        ``lower_joints``) for indexing a body or joint axis: a slice where the group is
+        consecutive (a view), else its index tensor; the same rows either way."""
+        return self._sel[group]
 
 
 @dataclass(eq=False)
@@ -98,6 +122,7 @@ class TrackingState:
     corrected_vel_xy_w: Tensor | None = None  # [N, 2] corrected planar anchor velocity target
     relax_shift: dict[str, Tensor] = field(default_factory=dict)  # name -> [N, E] α·χ·τ
     recovering: Tensor | None = None  # [N] bool
+    ref_anchor_yaw: Tensor | None = None  # [N] yaw of ref_anchor_quat_w (None: computed from it)
 
     # ---- anchors -----------------------------------------------------------------------------
     @property
@@ -130,7 +155,10 @@ class TrackingState:
     @cached_property
     def heading_delta(self) -> Tensor:
         """[N] yaw (rad) taking the reference anchor's heading to the robot anchor's."""
-        return R.yaw_from_quat(self.anchor_quat_w) - R.yaw_from_quat(self.ref_anchor_quat_w)
+        ref_yaw = self.ref_anchor_yaw
+        if ref_yaw is None:
+            ref_yaw = R.yaw_from_quat(self.ref_anchor_quat_w)
+        return R.yaw_from_quat(self.anchor_quat_w) - ref_yaw
 
     @cached_property
     def _heading_cs(self) -> tuple[Tensor, Tensor, Tensor, Tensor]:
@@ -149,10 +177,21 @@ class TrackingState:
 
     # ---- re-anchored reference (root-centric) ------------------------------------------------
     @cached_property
+    def _ref_turned(self) -> tuple[Tensor, Tensor, Tensor]:
+        """Reference body offsets from the reference anchor, linear and angular velocities
+        ``[N, B, 3]`` each, turned by the heading difference in one call (element-wise: the
+        same values as three calls)."""
+        offset = self.ref_body_pos_w - self.ref_anchor_pos_w.unsqueeze(1)
+        b = offset.shape[1]
+        turned = self.rotate_heading(
+            torch.cat((offset, self.ref_body_lin_vel_w, self.ref_body_ang_vel_w), dim=1)
+        )
+        return turned[:, :b], turned[:, b : 2 * b], turned[:, 2 * b :]
+
+    @cached_property
     def ref_body_pos_anchored_w(self) -> Tensor:
         """[N, B, 3] reference bodies re-anchored to the robot anchor's position and heading."""
-        offset = self.ref_body_pos_w - self.ref_anchor_pos_w.unsqueeze(1)
-        return self.anchor_pos_w.unsqueeze(1) + self.rotate_heading(offset)
+        return self.anchor_pos_w.unsqueeze(1) + self._ref_turned[0]
 
     @cached_property
     def ref_body_quat_anchored_w(self) -> Tensor:
@@ -163,12 +202,22 @@ class TrackingState:
     @cached_property
     def ref_body_lin_vel_anchored_w(self) -> Tensor:
         """[N, B, 3] reference body linear velocities turned by the heading difference."""
-        return self.rotate_heading(self.ref_body_lin_vel_w)
+        return self._ref_turned[1]
 
     @cached_property
     def ref_body_ang_vel_anchored_w(self) -> Tensor:
         """[N, B, 3] reference body angular velocities turned by the heading difference."""
-        return self.rotate_heading(self.ref_body_ang_vel_w)
+        return self._ref_turned[2]
+
+    @cached_property
+    def ee_lin_vel_w(self) -> Tensor:
+        """[N, E, 3] linear velocities of the end effectors (m/s)."""
+        return torch.index_select(self.body_lin_vel_w, 1, self.layout.end_effectors)
+
+    @cached_property
+    def ref_ee_lin_vel_w(self) -> Tensor:
+        """[N, E, 3] reference end-effector linear velocities (m/s, not turned)."""
+        return torch.index_select(self.ref_body_lin_vel_w, 1, self.layout.end_effectors)
 
     # ---- per-body errors ---------------------------------------------------------------------
     @cached_property
@@ -204,9 +253,18 @@ class TrackingState:
     @cached_property
     def anchor_height_rel(self) -> Tensor:
         """[N] robot anchor height above the terrain under it (m)."""
+        if self.ground_height is None:  # flat ground at 0: z − 0 is z, bit for bit
+            return self.anchor_pos_w[:, 2]
         return self.anchor_pos_w[:, 2] - self.ground[:, self.layout.anchor]
+
+    @cached_property
+    def anchor_height_err(self) -> Tensor:
+        """[N] terrain-relative anchor height minus the reference anchor height (m)."""
+        return self.anchor_height_rel - self.ref_anchor_pos_w[:, 2]
 
     @cached_property
     def body_height_rel(self) -> Tensor:
         """[N, B] height (m) of each body origin above the terrain under it."""
+        if self.ground_height is None:  # flat ground at 0: z − 0 is z, bit for bit
+            return self.body_pos_w[..., 2]
         return self.body_pos_w[..., 2] - self.ground

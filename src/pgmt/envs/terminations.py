@@ -31,7 +31,7 @@ def gravity_z_b(quat_w: Tensor) -> Tensor:
 
 def anchor_height_failure(state: TrackingState, threshold: float) -> Tensor:
     """[N] bool: terrain-relative anchor height error above ``threshold`` (m)."""
-    return (state.anchor_height_rel - state.ref_anchor_pos_w[:, 2]).abs() > threshold
+    return state.anchor_height_err.abs() > threshold
 
 
 def anchor_ori_failure(state: TrackingState, threshold: float) -> Tensor:
@@ -43,7 +43,8 @@ def anchor_ori_failure(state: TrackingState, threshold: float) -> Tensor:
 def ee_height_failure(state: TrackingState, threshold: float) -> Tensor:
     """[N] bool: any end effector's terrain-relative height error above ``threshold`` (m)."""
     ee = state.layout.end_effectors
-    err = state.body_height_rel[:, ee] - state.ref_body_pos_w[:, ee, 2]
+    sel = torch.index_select
+    err = sel(state.body_height_rel, 1, ee) - sel(state.ref_body_pos_w[..., 2], 1, ee)
     return (err.abs() > threshold).any(-1)
 
 

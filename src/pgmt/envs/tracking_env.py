@@ -46,6 +46,8 @@ from pgmt.sim.base import concrete_device
 
 TERRAIN_FAMILIES = ("flat", "slopes", "stairs", "boxes", "rough")
 _NO_SPEC = -1
+# root entries step_mdp drops (TorchRL: "next", the done keys, the reward, the reset flag)
+_STEP_MDP_EXCLUDED = frozenset(("next", "done", "terminated", "truncated", "reward", "_reset"))
 
 
 class TrackingEnv(EnvBase):
@@ -234,11 +236,55 @@ class TrackingEnv(EnvBase):
         else:
             super().__setattr__(name, value)
 
+    def _step_and_maybe_reset(
+        self, tensordict: TensorDictBase
+    ) -> tuple[TensorDictBase, TensorDictBase]:
+        """TorchRL's ``step`` + native auto-reset + ``step_mdp`` for this env's fixed keys,
+        without TorchRL's generic key-tree walks (same tensordicts; ~0.3 ms less per step at 64
+        worlds on the CPU). Anything unusual (another tensordict type or device, a partial
+        step ``_step``, a preset ``next``, an ``is_init`` key, post-step hooks, type checks)
+        takes `EnvBase`'s own path."""
+        keys = tensordict.keys()
+        if (
+            type(tensordict) is not TensorDict
+            or tensordict.device != self.device
+            or tensordict.batch_size != self.batch_size
+            or "obs" not in keys
+            or "next" in keys
+            or "_step" in keys
+            or "is_init" in keys
+            or self._post_step_mdp_hooks is not None
+            or self.run_type_checks
+        ):
+            return super()._step_and_maybe_reset(tensordict)
+        # EnvBase.step: _step's output has the specs' shapes and every done key already, so
+        # _step_proc_data would change nothing
+        next_td = self._step(tensordict)
+        tensordict._set_str("next", next_td, validated=True, inplace=False)
+        reset_obs = self._native_autoreset_set_invalid_next_observation(tensordict)
+        # step_mdp: the root's entries but next, done keys, reward, _reset; then next's
+        # observations (here: the reset observations) and zeroed done flags
+        out = tensordict.empty()
+        for key, value in tensordict.items():
+            if key in _STEP_MDP_EXCLUDED:
+                continue
+            if key == "obs":
+                value = value.copy()
+                for obs_key, obs in reset_obs.items():
+                    value._set_str(obs_key[1], obs, validated=True, inplace=False)
+            elif isinstance(value, TensorDictBase):
+                value = value.copy()
+            out._set_str(key, value, validated=True, inplace=False)
+        for key in ("done", "terminated", "truncated"):
+            out._set_str(key, torch.zeros_like(next_td.get(key)), validated=True, inplace=False)
+        return tensordict, out
+
     def _native_autoreset_set_invalid_next_observation(self, tensordict: TensorDictBase) -> dict:
-        """TorchRL's hook (same result): the ``next`` observations copied for the root, and
-        NaN in ``next`` where an env is done. On the CPU a step in which no env is done skips
-        the ``where`` passes (the ``next`` observations would come out unchanged); a sync-free
-        env always runs them."""
+        """TorchRL's hook (same values): the ``next`` observations for the root, and NaN in
+        ``next`` in the rows of done envs. On the CPU a step in which no env is done skips the
+        masking (the ``next`` observations would come out unchanged), and otherwise ``next``
+        gets a copy with the done rows filled (TorchRL: a copy for the root and a ``where``
+        pass over every element); a sync-free env runs TorchRL's own."""
         if self.sync_free:
             return super()._native_autoreset_set_invalid_next_observation(tensordict)
         next_td = tensordict.get("next")
@@ -248,13 +294,15 @@ class TrackingEnv(EnvBase):
             done = value if done is None else done | value
         if done is None:
             return {}
-        if bool(done.any()):
-            return super()._native_autoreset_set_invalid_next_observation(tensordict)
-        out = {}  # the same tensors (fresh each step; nothing writes them in place)
+        ids = done.reshape(done.shape[0], -1).any(-1).nonzero().squeeze(-1)
+        out = {}  # the root gets the tensors themselves (fresh each step, never written in place)
         for key in self._observation_keys_step_mdp:
             obs = next_td.get(key, None)
             if isinstance(obs, Tensor):
                 out[key] = obs
+                if ids.numel():
+                    fill = math.nan if obs.is_floating_point() else 0
+                    next_td.set(key, obs.clone().index_fill_(0, ids, fill))
         return out
 
     # ---- specs ---------------------------------------------------------------------------------
@@ -378,10 +426,10 @@ class TrackingEnv(EnvBase):
             sel = self._reset_envs(done)
             state = self._read_state()
         out = self._observe(state, reset_sel=sel)
-        out.update({
-            "reward": reward, "done": done.unsqueeze(-1), "terminated": terminated.unsqueeze(-1),
-            "truncated": truncated.unsqueeze(-1),
-        })  # fmt: skip
+        for key, value in (("reward", reward), ("done", done.unsqueeze(-1)),
+                           ("terminated", terminated.unsqueeze(-1)),
+                           ("truncated", truncated.unsqueeze(-1))):  # fmt: skip
+            out._set_str(key, value, validated=True, inplace=False)  # shapes of the specs
         return out
 
     def _pre_physics(self, action: Tensor) -> Tensor:
@@ -418,7 +466,7 @@ class TrackingEnv(EnvBase):
         self.episode_return += reward
         if self.sampler is not None:  # once per step, as its failure memory is in steps
             failed = terminated & (self._spec_episode == 0)  # spec episodes don't move it
-            self.sampler.record(self.clip_id, self._frames(), failed)
+            self.sampler.record(self.clip_id, self._frames_now, failed)
         # carry per-step history into the next step
         self.prev_action.copy_(action)  # the caller may reuse its action buffer
         self._carry(state)
@@ -540,8 +588,13 @@ class TrackingEnv(EnvBase):
         )
 
     def _read_state(self, action: Tensor | None = None) -> TrackingState:
+        """This step's `TrackingState`. With ``action`` (the reward read) it has the bodies'
+        contact forces; without (a read for observations only) ``body_contact_force_w`` is None:
+        no observation uses it."""
         sim = self.sim
-        ref = self.reference.read(self.clip_id, self._frames())
+        frames = self._frames()
+        ref = self.reference.read(self.clip_id, frames)
+        self._frames_now = frames  # reused by the sampler's record in the same step
         self._ref = ref
         self._at_end = ref.at_end
         ref_pos = ref.body_pos_w + self.ref_offset_w.unsqueeze(1)
@@ -571,12 +624,14 @@ class TrackingEnv(EnvBase):
             action=action if action is not None else self.prev_action,
             prev_action=self.prev_action,
             ground_height=ground, foot_force_w=foot_force,
-            body_contact_force_w=sim.body_contact_force_w, foot_contact=contact,
+            body_contact_force_w=sim.body_contact_force_w if action is not None else None,
+            foot_contact=contact,
             prev_foot_contact=self.prev_contact, prev_phase_time=self.phase_time,
             touchdown_spread=spread, ref_contacts=ref.contacts,
             prev_anchor_lin_vel_w=self.prev_anchor_lin_vel, prev_ee_lin_vel_w=self.prev_ee_vel,
             prev_ref_ee_lin_vel_w=self.prev_ref_ee_vel,
             relax_shift=self.relax_shift, recovering=self.recovering,
+            ref_anchor_yaw=ref.root_yaw if self.layout.anchor == 0 else None,
         )  # fmt: skip
         self._correct_velocity(state)
         return state
@@ -584,21 +639,23 @@ class TrackingEnv(EnvBase):
     def _correct_velocity(self, state: TrackingState) -> None:
         """Planar position error and corrected planar anchor velocities (now and future)."""
         ref = self._ref
-        yaw_k = R.yaw_from_quat(ref.fut_root_quat_w)  # [N, K]
-        v_h = rx.rotate_xy(ref.fut_root_lin_vel_w[..., :2], -yaw_k)  # [N, K, 2] heading frames
-        e_xy = rx.rotate_xy(
-            state.ref_anchor_pos_w[:, :2] - state.anchor_pos_w[:, :2], -yaw_k[:, 0]
+        v_h = ref.fut_root_lin_vel_h  # [N, K, 2] planar velocities in their heading frames
+        cs = ref.root_inv_heading_cs
+        e_xy = rx.rotate_xy_cs(
+            state.ref_anchor_pos_w[:, :2] - state.anchor_pos_w[:, :2], cs[:, 0], cs[:, 1]
         )  # [N, 2] planar error in the reference heading frame
         v_corr_h = rx.corrected_velocity(v_h, e_xy.unsqueeze(1), self._pos_corr)  # [N, K, 2]
         self._e_xy = e_xy
         self._v_corr_h = v_corr_h
-        state.corrected_vel_xy_w = rx.rotate_xy(v_corr_h[:, 0], yaw_k[:, 0])
+        if v_corr_h is v_h:  # no correction (λ_pos = 0): the turned-back target is tabulated
+            state.corrected_vel_xy_w = ref.root_vel_xy_round_trip_w
+        else:
+            state.corrected_vel_xy_w = rx.rotate_xy(v_corr_h[:, 0], ref.root_yaw)
 
     def _carry(self, state: TrackingState) -> None:
-        ee = self.layout.end_effectors
         self.prev_anchor_lin_vel.copy_(state.body_lin_vel_w[:, self.layout.anchor])
-        self.prev_ee_vel.copy_(state.body_lin_vel_w[:, ee])
-        self.prev_ref_ee_vel.copy_(state.ref_body_lin_vel_w[:, ee])
+        self.prev_ee_vel.copy_(state.ee_lin_vel_w)
+        self.prev_ref_ee_vel.copy_(state.ref_ee_lin_vel_w)
         switched = state.foot_contact != self.prev_contact
         self.phase_time.copy_(torch.where(switched, 0.0, self.phase_time + self.dt))
         self.prev_contact.copy_(state.foot_contact)
@@ -625,11 +682,12 @@ class TrackingEnv(EnvBase):
     def _observe(
         self, state: TrackingState, reset_sel: Tensor | None, push_history: bool = True
     ) -> TensorDict:
-        n = self.cfg.num_envs
         obs = self._observations(state, reset_sel, push_history)
-        return TensorDict(
-            {"obs": TensorDict(obs, batch_size=[n], device=self.device)},
-            batch_size=[n], device=self.device,
+        # the env's own tensors, of the specs' shapes on its device: no validation pass
+        size = self.batch_size
+        return TensorDict._new_unsafe(
+            {"obs": TensorDict._new_unsafe(obs, batch_size=size, device=self.device)},
+            batch_size=size, device=self.device,
         )  # fmt: skip
 
     def _observations(
@@ -725,7 +783,9 @@ class TrackingEnv(EnvBase):
         ids = self._all_ids if is_mask(sel) else sel
         m = rows(sel)
         cfg, dev = self.cfg, self.device
-        pending = take(self._pending, sel).clone()  # [·, 5]
+        pending = take(self._pending, sel)  # [·, 5] (indices: already a copy)
+        if is_mask(sel):
+            pending = pending.clone()
         has_spec = pending[:, 0] != _NO_SPEC
         put(self._pending, sel, _NO_SPEC)
         put(self._spec_episode, sel, has_spec.long())
@@ -787,9 +847,7 @@ class TrackingEnv(EnvBase):
                              self.dt)  # fmt: skip
         put(self.action_delay, sel, d.action_delay.clamp(0, self.action_ring.shape[1] - 1))
         put(self.encoder_bias, sel, d.encoder_bias)
-        bias67 = torch.zeros(m, 67, device=dev)
-        bias67[:, 9:38] = d.encoder_bias
-        put(self._bias67, sel, bias67)
+        put(self._bias67, sel, torch.nn.functional.pad(d.encoder_bias, (9, 29)))  # [·, 67]
         put(self.push_interval, sel, d.push_interval)
         if rz.enabled:
             put(self.friction, sel, d.friction)
@@ -801,6 +859,7 @@ class TrackingEnv(EnvBase):
 
         # initial state: on the reference (perturbed), or from the recovery pool
         ref = self.reference.read_frame(clip, start)  # the first frame only
+        self._start_ref = ref  # the index path's _finish_episodes reads the same frames
         ref_root_w = ref.body_pos_w[:, 0]
         ref_root_quat_w = ref.body_quat_w[:, 0]
         put(self.ref_offset_w, sel, torch.nn.functional.pad(spawn_xy - ref_root_w[:, :2], (0, 1)))
@@ -840,7 +899,10 @@ class TrackingEnv(EnvBase):
 
     def _finish_episodes(self, sel: Tensor) -> None:
         """Per-episode buffers of selection ``sel`` after the sim reset them."""
-        ref = self.reference.read_frame(take(self.clip_id, sel), take(self.start_frame, sel))
+        if self.sync_free:  # (its segments run as separate CUDA graphs: read again)
+            ref = self.reference.read_frame(take(self.clip_id, sel), take(self.start_frame, sel))
+        else:  # the frames _start_episodes just read for the same selection
+            ref = self._start_ref
         for buf in (self.action_ring, self.prev_action, self.episode_return, self.phase_time):
             put(buf, sel, 0.0)
         put(self.fail_count, sel, 0)

@@ -222,6 +222,8 @@ class BatchedSim(ABC):
             -model.actuator_biasprm[lay.actuator_of_joint, 2], dtype=f32, device=dev
         )  # [J] N m s / rad
         self._cache: dict[str, Tensor] = {}
+        self._checked_ids: Tensor | None = None  # the last index tensor _check_ids passed
+        self._checked_version = -1
         self.check_mask_values = self.device.type == "cpu"
         """Check values given with a mask too (a host read; on by default on the CPU only)."""
 
@@ -264,7 +266,13 @@ class BatchedSim(ABC):
         return x.detach()
 
     def _check_ids(self, env_ids: Tensor) -> Tensor:
-        """``env_ids`` checked: long ``[M]`` in range and duplicate-free, or bool ``[N]``."""
+        """``env_ids`` checked: long ``[M]`` in range and duplicate-free, or bool ``[N]``.
+
+        The last index tensor that passed is remembered with its version counter, so the
+        same, unmodified tensor passed again (an env resetting worlds: reset, friction, masses,
+        COMs) is not read on the host again."""
+        if env_ids is self._checked_ids and env_ids._version == self._checked_version:
+            return env_ids
         if not isinstance(env_ids, Tensor):
             raise TypeError(f"env_ids must be a torch.Tensor, got {type(env_ids).__name__}")
         if env_ids.device != self.device:
@@ -299,6 +307,8 @@ class BatchedSim(ABC):
                 )
             if unique is None and torch.unique(env_ids).numel() != m:
                 raise ValueError("env_ids contains duplicates; pass each world once")
+        if not env_ids.is_inference():  # (inference tensors have no version counter)
+            self._checked_ids, self._checked_version = env_ids, env_ids._version
         return env_ids
 
     def _inspect_values(self, env_ids: Tensor) -> bool:
@@ -543,7 +553,8 @@ class BatchedSim(ABC):
         def fn() -> Tensor:
             data = self._raw("sensordata")
             n, k = data.shape[0], len(self.contact_body_names)
-            force = data[:, self._contact_cols].reshape(n, k, 3).to(torch.float32)
+            force = torch.index_select(data, 1, self._contact_cols).reshape(n, k, 3)
+            force = force.to(torch.float32)
             out = torch.zeros(n, self.num_bodies, 3, dtype=torch.float32, device=self.device)
             out[:, self._contact_body_idx] = -force  # sensors report the body's force on the ground
             return out
