@@ -2,7 +2,7 @@
 
 import torch
 
-from pgmt.hashing import hash32, uniform, uniform_open
+from pgmt.hashing import hash32, hash32_, uniform, uniform_open
 
 
 def _lowbias32(x: int) -> int:
@@ -17,6 +17,17 @@ def _lowbias32(x: int) -> int:
 def test_hash32_matches_python_big_integers():
     xs = [0, 1, 2, 12345, 0x7FFFFFFF, 0x80000000, 0xFFFFFFFF, 0xDEADBEEF, 2**40 + 7]
     assert hash32(torch.tensor(xs, dtype=torch.long)).tolist() == [_lowbias32(x) for x in xs]
+
+
+def test_hash32_leaves_its_input_and_hash32_inplace_agrees():
+    xs = [0, 1, 12345, 0x7FFFFFFF, 0x80000000, 0xFFFFFFFF, 0xDEADBEEF, -1, 2**40 + 7, -(2**62)]
+    x = torch.tensor(xs, dtype=torch.long)
+    h = hash32(x)
+    assert x.tolist() == xs  # the input is not modified by the in-place steps
+    assert h.tolist() == [_lowbias32(v) for v in xs]
+    low = x & 0xFFFFFFFF
+    out = hash32_(low)
+    assert out.data_ptr() == low.data_ptr() and out.tolist() == h.tolist()
 
 
 def test_uniforms_cover_their_intervals():

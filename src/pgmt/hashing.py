@@ -23,14 +23,30 @@ def _mul32(x: Tensor, c: int) -> Tensor:
     return (x * (c - (1 << 31)) + ((x & 1) << 31)) & M32
 
 
+def _mul32_(x: Tensor, c: int) -> Tensor:
+    """`_mul32` in place on ``x`` (exact integer arithmetic: the same values); returns ``x``."""
+    if c < (1 << 31):
+        return x.mul_(c).bitwise_and_(M32)
+    top = (x & 1).bitwise_left_shift_(31)
+    return x.mul_(c - (1 << 31)).add_(top).bitwise_and_(M32)
+
+
 def hash32(x: Tensor) -> Tensor:
-    """lowbias32 of the low 32 bits of ``x`` (int64) -> int64 in [0, 2³²)."""
-    x = x & M32
-    x = x ^ (x >> 16)
-    x = _mul32(x, _C1)
-    x = x ^ (x >> 15)
-    x = _mul32(x, _C2)
-    return x ^ (x >> 16)
+    """lowbias32 of the low 32 bits of ``x`` (int64) -> int64 in [0, 2³²).
+
+    ``x`` is not modified: the first mask makes a fresh tensor, which the remaining steps
+    update in place (no temporaries but the shifted copies)."""
+    return hash32_(x & M32)
+
+
+def hash32_(x: Tensor) -> Tensor:
+    """`hash32` in place on ``x`` (int64, every value already in [0, 2³²), e.g. a fresh xor of
+    two hashes: the first mask would change nothing); returns ``x``."""
+    x.bitwise_xor_(x >> 16)
+    _mul32_(x, _C1)
+    x.bitwise_xor_(x >> 15)
+    _mul32_(x, _C2)
+    return x.bitwise_xor_(x >> 16)
 
 
 def uniform(h: Tensor) -> Tensor:

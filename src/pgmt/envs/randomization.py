@@ -14,7 +14,7 @@ from torch import Tensor
 
 from pgmt.envs.config import RandomizationConfig
 from pgmt.hashing import M32 as _M32
-from pgmt.hashing import hash32, uniform
+from pgmt.hashing import hash32, hash32_, uniform
 
 PURPOSE = {
     "episode": 1,  # every per-episode draw (see draw_episode for the split)
@@ -63,7 +63,8 @@ def counter_hash(seed: Tensor, step: Tensor | int, purpose: int, num: int) -> Te
     else:
         sh = hash32(step * 0x9E3779B1 + mix)
     key = hash32((seed ^ (seed >> 32)) ^ sh)  # [N]
-    return hash32(key.unsqueeze(-1) ^ _index_hash(num, seed.device))
+    # both operands are hashes in [0, 2³²): so is their xor, a fresh tensor hashed in place
+    return hash32_(key.unsqueeze(-1) ^ _index_hash(num, seed.device))
 
 
 def counter_uniform(seed: Tensor, step: Tensor | int, purpose: int, num: int) -> Tensor:
@@ -176,6 +177,7 @@ def training_episode_seed(base_seed: int, env_ids: Tensor, episode_index: Tensor
     """Episode seeds ``[M]`` int64 of training episodes: a hash of (base seed, env, episode count).
 
     Distinct per (env, episode) for one base seed, in [0, 2³²)."""
-    base = torch.full_like(env_ids, base_seed & _M32)
-    h = counter_hash(base ^ (env_ids << 20), episode_index, PURPOSE["episode_seed"], 1)
+    h = counter_hash(
+        (env_ids << 20) ^ (base_seed & _M32), episode_index, PURPOSE["episode_seed"], 1
+    )
     return h[:, 0]
