@@ -36,6 +36,11 @@ def test_rows_share_stage1_only_when_it_would_train_the_same():
     assert len({keys[r] for r in perception_rows}) == 1  # terrain encoder choice is stage 2 only
     assert keys["aggregate_critic"] != keys["ours"]  # the critic type shapes stage 1
     assert keys["pretrain"] == keys["ours"]
+    # how a run is executed, logged or checkpointed does not make it another stage 1
+    quiet = ["+ablation=ours", "trainer.time_budget_s=600", "trainer.save_every=7",
+             "trainer.progress_bar=false", "trainer.wandb=false", "env.cuda_graphs=false"]  # fmt: skip
+    assert pretrain_key(_compose(quiet)) == keys["ours"]
+    assert pretrain_key(_compose(["+ablation=ours", "ppo.lr=0.0005"])) != keys["ours"]
 
 
 def test_ablation_overrides_reach_the_typed_config():

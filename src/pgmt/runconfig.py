@@ -135,10 +135,17 @@ def parse_saved(mapping: Mapping[str, Any]) -> RunConfig:
     return parse(data)
 
 
+# keys that change how a stage-1 run is executed, logged or checkpointed, not what it learns
+_UNSHAPING_ENV_KEYS = ("stage", "cuda_graphs")
+_UNSHAPING_TRAINER_KEYS = ("stage", "time_budget_s", "save_every", "plot_every", "progress_bar",
+                           "wandb", "wandb_project")  # fmt: skip
+
+
 def pretrain_key(cfg: RunConfig) -> str:
     """Identity of the stage-1 run a config asks for: everything that shapes stage 1.
 
-    Two rows whose stage 1 would train identically (e.g. ``ours`` and ``cnn``) share it.
+    Two rows whose stage 1 would train identically (e.g. ``ours`` and ``cnn``) share it;
+    logging, checkpoint cadence, call budgets and CUDA-graph replay do not count.
     """
     shaping = {
         "seed": cfg.seed,
@@ -146,10 +153,12 @@ def pretrain_key(cfg: RunConfig) -> str:
         "iterations": cfg.stage_iterations("pretrain"),
         "motion": to_mapping(cfg.motion),
         "sampler": to_mapping(cfg.sampler),
-        "env": {k: v for k, v in to_mapping(cfg.env).items() if k not in ("stage",)},
+        "env": {k: v for k, v in to_mapping(cfg.env).items() if k not in _UNSHAPING_ENV_KEYS},
         "model": {k: v for k, v in to_mapping(cfg.model).items() if k not in ("terrain",)},
         "ppo": to_mapping(cfg.ppo),
-        "trainer": {k: v for k, v in to_mapping(cfg.trainer).items() if k not in ("stage",)},
+        "trainer": {
+            k: v for k, v in to_mapping(cfg.trainer).items() if k not in _UNSHAPING_TRAINER_KEYS
+        },
     }
     blob = json.dumps(shaping, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:12]
