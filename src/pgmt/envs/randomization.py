@@ -167,10 +167,8 @@ def push_velocity(seed: Tensor, step: Tensor, cfg: RandomizationConfig) -> Tenso
 
 def observation_noise(seed: Tensor, step: Tensor, scales: Tensor) -> Tensor:
     """``[N, D]`` uniform noise in [−scale, scale) per element, ``scales [D]``."""
-    h = counter_hash(seed, step, PURPOSE["obs_noise"], scales.shape[0])
-    # symmetric(uniform(h), 1.0) in one pass: 2·(k·2⁻²⁴) = k·2⁻²³ exactly (k < 2²⁴), × 1.0 is
-    # the identity, so the values are the same bits
-    return ((h >> 8).to(torch.float32) * (1.0 / (1 << 23)) - 1.0) * scales
+    u = counter_uniform(seed, step, PURPOSE["obs_noise"], scales.shape[0])
+    return symmetric(u, 1.0) * scales
 
 
 def training_episode_seed(base_seed: int, env_ids: Tensor, episode_index: Tensor) -> Tensor:

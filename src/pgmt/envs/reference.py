@@ -15,7 +15,7 @@ import torch
 from torch import Tensor
 
 from pgmt import rotations as R
-from pgmt.envs.relaxation import rotate_xy, rotate_xy_cs
+from pgmt.envs.relaxation import rotate_xy_cs
 
 
 @dataclass
@@ -43,19 +43,17 @@ class ReferenceSample(ReferenceFrame):
     root_rot_w: Tensor  # [N, 3, 3] rotation matrix of the current root (anchor) orientation
     root_yaw: Tensor  # [N] heading ψ (rad) of the current root
     root_inv_heading_cs: Tensor  # [N, 2] cos(−ψ), sin(−ψ) of the current root
-    root_vel_xy_round_trip_w: Tensor  # [N, 2] current planar root velocity turned by −ψ, then ψ
     fut_root_lin_vel_h: Tensor  # [N, K, 2] planar root velocity in each frame's own heading frame
 
 
 def heading_fields(root_quat_w: Tensor, root_lin_vel_w: Tensor) -> tuple[Tensor, ...]:
     """Per-frame heading quantities of root orientations ``[..., 4]`` and velocities ``[..., 3]``:
-    ψ ``[...]``, cos(−ψ) and sin(−ψ) ``[...]``, the planar velocity in the heading frame
-    ``[..., 2]`` and that turned back by ψ ``[..., 2]`` (element-wise: a frame's values do not
-    depend on which other frames are computed with it, so they can be tabulated once)."""
+    ψ ``[...]``, cos(−ψ) and sin(−ψ) ``[...]`` and the planar velocity in the heading frame
+    ``[..., 2]`` (element-wise: a frame's values do not depend on which other frames are
+    computed with it, so they can be tabulated once)."""
     yaw = R.yaw_from_quat(root_quat_w)
     c_inv, s_inv = torch.cos(-yaw), torch.sin(-yaw)
-    vel_h = rotate_xy_cs(root_lin_vel_w[..., :2], c_inv, s_inv)
-    return yaw, c_inv, s_inv, vel_h, rotate_xy(vel_h, yaw)
+    return yaw, c_inv, s_inv, rotate_xy_cs(root_lin_vel_w[..., :2], c_inv, s_inv)
 
 
 class ReferenceReader:
@@ -71,13 +69,12 @@ class ReferenceReader:
         self.offsets_f = offsets.to(torch.float32) * float(frames_per_step)  # [K]
         root_quat = motions.body_quat_w[:, 0]  # [F, 4]
         root_lin_vel = motions.body_lin_vel_w[:, 0]  # [F, 3]
-        yaw, c_inv, s_inv, vel_h, vel_rt = heading_fields(root_quat, root_lin_vel)
+        yaw, c_inv, s_inv, vel_h = heading_fields(root_quat, root_lin_vel)
         # per-frame root tables, computed once, one gather each per step: the current frame's
-        # [F, 14] (rotation matrix 9, ψ, cos(−ψ), sin(−ψ), round-trip planar velocity 2) and
-        # the future frames' [F, 9] (quaternion 4, linear velocity 3, heading-frame velocity 2)
+        # [F, 12] (rotation matrix 9, ψ, cos(−ψ), sin(−ψ)) and the future frames' [F, 9]
+        # (quaternion 4, linear velocity 3, heading-frame velocity 2)
         self._root_now = torch.cat(
-            (R.quat_to_matrix(root_quat).flatten(-2), torch.stack((yaw, c_inv, s_inv), -1), vel_rt),
-            -1,
+            (R.quat_to_matrix(root_quat).flatten(-2), torch.stack((yaw, c_inv, s_inv), -1)), -1
         )
         self._root_fut = torch.cat((root_quat, root_lin_vel, vel_h), -1)
 
@@ -120,14 +117,13 @@ class ReferenceReader:
             ids = clip_ids.unsqueeze(-1).expand(n, k).reshape(-1)
             fut = m.query(ids, fut_frames.reshape(-1)).reshape(n, k)
             fut_vel = fut.body_lin_vel_w[:, :, 0]
-            yaw, c_inv, s_inv, vel_h, _ = heading_fields(fut.root_quat_w, fut_vel)
+            yaw, c_inv, s_inv, vel_h = heading_fields(fut.root_quat_w, fut_vel)
             return ReferenceSample(
                 cur.body_pos_w, cur.body_quat_w, cur.body_lin_vel_w, cur.body_ang_vel_w,
                 cur.joint_pos, cur.joint_vel, cur.contacts, cur.at_end,
                 fut.joint_pos, fut.joint_vel, fut.root_quat_w, fut_vel,
                 R.quat_to_matrix(cur.root_quat_w), yaw[:, 0],
-                torch.stack((c_inv[:, 0], s_inv[:, 0]), -1), rotate_xy(vel_h[:, 0], yaw[:, 0]),
-                vel_h,
+                torch.stack((c_inv[:, 0], s_inv[:, 0]), -1), vel_h,
             )  # fmt: skip
         last = torch.index_select(m.num_frames, 0, clip_ids) - 1  # [N]
         f = frames.long()
@@ -157,6 +153,5 @@ class ReferenceReader:
             root_rot_w=now[:, 0:9].unflatten(-1, (3, 3)),
             root_yaw=now[:, 9],
             root_inv_heading_cs=now[:, 10:12],
-            root_vel_xy_round_trip_w=now[:, 12:14],
             fut_root_lin_vel_h=fut[..., 7:9],
         )

@@ -466,7 +466,7 @@ class TrackingEnv(EnvBase):
         self.episode_return += reward
         if self.sampler is not None:  # once per step, as its failure memory is in steps
             failed = terminated & (self._spec_episode == 0)  # spec episodes don't move it
-            self.sampler.record(self.clip_id, self._frames_now, failed)
+            self.sampler.record(self.clip_id, self._frames(), failed)
         # carry per-step history into the next step
         self.prev_action.copy_(action)  # the caller may reuse its action buffer
         self._carry(state)
@@ -592,9 +592,7 @@ class TrackingEnv(EnvBase):
         contact forces; without (a read for observations only) ``body_contact_force_w`` is None:
         no observation uses it."""
         sim = self.sim
-        frames = self._frames()
-        ref = self.reference.read(self.clip_id, frames)
-        self._frames_now = frames  # reused by the sampler's record in the same step
+        ref = self.reference.read(self.clip_id, self._frames())
         self._ref = ref
         self._at_end = ref.at_end
         ref_pos = ref.body_pos_w + self.ref_offset_w.unsqueeze(1)
@@ -647,10 +645,7 @@ class TrackingEnv(EnvBase):
         v_corr_h = rx.corrected_velocity(v_h, e_xy.unsqueeze(1), self._pos_corr)  # [N, K, 2]
         self._e_xy = e_xy
         self._v_corr_h = v_corr_h
-        if v_corr_h is v_h:  # no correction (λ_pos = 0): the turned-back target is tabulated
-            state.corrected_vel_xy_w = ref.root_vel_xy_round_trip_w
-        else:
-            state.corrected_vel_xy_w = rx.rotate_xy(v_corr_h[:, 0], ref.root_yaw)
+        state.corrected_vel_xy_w = rx.rotate_xy(v_corr_h[:, 0], ref.root_yaw)
 
     def _carry(self, state: TrackingState) -> None:
         self.prev_anchor_lin_vel.copy_(state.body_lin_vel_w[:, self.layout.anchor])
