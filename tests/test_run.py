@@ -8,11 +8,12 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from pgmt.config import ConfigError
-from pgmt.run import conf_dir, run
+from pgmt.run import conf_dir, resolve_hardware, run
 from pgmt.runconfig import RETIRED_KEYS, default_mapping, parse, parse_saved, pretrain_key
 
 ROWS = sorted(p.stem for p in (conf_dir() / "ablation").glob("*.yaml"))
@@ -41,6 +42,7 @@ def test_rows_share_stage1_only_when_it_would_train_the_same():
              "trainer.progress_bar=false", "trainer.wandb=false", "env.cuda_graphs=false"]  # fmt: skip
     assert pretrain_key(_compose(quiet)) == keys["ours"]
     assert pretrain_key(_compose(["+ablation=ours", "ppo.lr=0.0005"])) != keys["ours"]
+    assert pretrain_key(_compose(["+ablation=ours", "matmul_precision=high"])) != keys["ours"]
 
 
 def test_ablation_overrides_reach_the_typed_config():
@@ -62,6 +64,19 @@ def test_unknown_keys_and_values_fail_with_a_clear_message():
         _compose(["model.terrain.encoder=lidar"])
     with pytest.raises(ConfigError, match="task=eval needs checkpoint"):
         _compose(["task=eval"])
+    with pytest.raises(ConfigError, match="matmul_precision='medium'.*'highest', 'high'"):
+        _compose(["matmul_precision=medium"])
+
+
+def test_resolve_hardware_sets_the_float32_matmul_precision():
+    before = torch.get_float32_matmul_precision()
+    try:
+        resolve_hardware(_compose(["device=cpu", "matmul_precision=high"]))
+        assert torch.get_float32_matmul_precision() == "high"
+        resolve_hardware(_compose(["device=cpu"]))
+        assert torch.get_float32_matmul_precision() == "highest"
+    finally:
+        torch.set_float32_matmul_precision(before)
 
 
 def test_saved_configs_drop_retired_keys_only():

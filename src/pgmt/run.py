@@ -46,7 +46,8 @@ def conf_dir() -> Path:
 
 # ---------------------------------------------------------------------------- hardware
 def resolve_hardware(cfg: RunConfig) -> RunConfig:
-    """Fill in ``device``, ``backend``, ``num_envs`` and budgets from what the machine has."""
+    """Fill in ``device``, ``backend``, ``num_envs`` and budgets from what the machine has;
+    set torch's float32 matmul precision."""
     device = cfg.device
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
@@ -67,6 +68,7 @@ def resolve_hardware(cfg: RunConfig) -> RunConfig:
         # The physics threads share the cores with torch's: oversubscribed OpenMP barriers
         # made some PPO updates 20x slower on 2 cores; one torch thread keeps them steady.
         torch.set_num_threads(1)
+    torch.set_float32_matmul_precision(cfg.matmul_precision)
     budget = stage_budget_s(cfg, device)
     if on_cpu and budget and cfg.task == "train":
         log.info(

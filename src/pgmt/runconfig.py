@@ -24,6 +24,7 @@ from pgmt.terrain.config import CurriculumConfig, ElevationConfig, TerrainConfig
 
 TASKS = ("train", "eval")
 STAGES = ("pretrain", "inject")
+MATMUL_PRECISIONS = ("highest", "high")
 
 
 @dataclass
@@ -55,6 +56,9 @@ class RunConfig:
     """Physics backend: ``auto`` (mjwarp on CUDA, mujoco on CPU), ``mujoco`` or ``mjwarp``."""
     num_envs: int | None = None
     """Parallel envs per process; None: 8192 on CUDA, 64 on the CPU."""
+    matmul_precision: str = "highest"
+    """float32 matmuls: ``highest`` (full float32) or ``high`` (TF32 tensor cores on CUDA:
+    faster, ~1e-3 relative error per product); `torch.set_float32_matmul_precision`."""
     iterations: StageIterations = field(default_factory=StageIterations)
     iteration_cap: int | None = None
     """Upper bound on every stage's iterations, over what rows set (``train=smoke``: 1)."""
@@ -96,6 +100,10 @@ class RunConfig:
             raise ConfigError(f"stage={self.stage!r}; use one of {STAGES}")
         if self.task == "eval" and not self.checkpoint:
             raise ConfigError("task=eval needs checkpoint=PATH (a checkpoint written by training)")
+        if self.matmul_precision not in MATMUL_PRECISIONS:
+            raise ConfigError(
+                f"matmul_precision={self.matmul_precision!r}; use one of {MATMUL_PRECISIONS}"
+            )
         if self.num_envs is not None and self.num_envs < 1:
             raise ConfigError(f"num_envs={self.num_envs}; use at least 1")
 
@@ -150,6 +158,7 @@ def pretrain_key(cfg: RunConfig) -> str:
     shaping = {
         "seed": cfg.seed,
         "num_envs": cfg.num_envs,
+        "matmul_precision": cfg.matmul_precision,
         "iterations": cfg.stage_iterations("pretrain"),
         "motion": to_mapping(cfg.motion),
         "sampler": to_mapping(cfg.sampler),

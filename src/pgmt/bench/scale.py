@@ -64,7 +64,7 @@ OOM = "OOM"
 ERROR = "error"
 GIB = 2**30
 PHYSICS_KEYS = ("raw_env_steps_per_s", "env_env_steps_per_s", "env_raw_ratio")
-PPO_KEYS = ("ppo_env_steps_per_s", "ppo_s_per_iteration")
+PPO_KEYS = ("ppo_env_steps_per_s", "ppo_s_per_iteration", "ppo_initial_ratio_error")
 MEMORY_KEYS = ("torch_peak_gib", "torch_reserved_gib", "warp_pool_gib", "device_used_gib")
 COLUMNS: tuple[tuple[str, str, str], ...] = (  # (row key, heading, format)
     ("scene", "scene", "s"),
@@ -74,6 +74,7 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (  # (row key, heading, format)
     ("env_raw_ratio", "env/raw time", ".3f"),
     ("ppo_env_steps_per_s", "PPO env-steps/s", ",.0f"),
     ("ppo_s_per_iteration", "PPO s/iter", ".3f"),
+    ("ppo_initial_ratio_error", "PPO ratio error", ".1e"),
     ("torch_peak_gib", "torch peak GiB", ".2f"),
     ("torch_reserved_gib", "torch reserved GiB", ".2f"),
     ("warp_pool_gib", "warp pool GiB", ".2f"),
@@ -147,6 +148,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--skip-ppo", action="store_true", help="raw/env columns only")
     parser.add_argument("--cuda-graphs", action=argparse.BooleanOptionalAction, default=True,
                         help="env step in CUDA graphs (EnvConfig.cuda_graphs), env and PPO columns; CUDA only")  # fmt: skip
+    parser.add_argument("--matmul-precision", choices=("highest", "high"), default="highest",
+                        help="float32 matmuls in PPO: highest (float32) or high (TF32)")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="also print the rows as JSON lines")
     parser.add_argument("--out", type=Path, default=None, help="append the markdown to FILE")
 
@@ -271,7 +274,8 @@ def make_context(args: argparse.Namespace, tmp_dir: Path) -> Context:
     env = EnvConfig(recovery=RecoveryConfig(enabled=args.recovery == "pool"),
                     cuda_graphs=args.cuda_graphs)  # fmt: skip
     cfg = RunConfig(device=device, backend=backend, num_envs=max(args.worlds),
-                    cache_dir=str(tmp_dir / "cache"), trainer=trainer, env=env)  # fmt: skip
+                    matmul_precision=args.matmul_precision, cache_dir=str(tmp_dir / "cache"),
+                    trainer=trainer, env=env)  # fmt: skip
     cfg = resolve_hardware(cfg)
     return Context(args=args, device=torch.device(cfg.device), backend=cfg.backend,
                    run_cfg=cfg, tmp_dir=tmp_dir)  # fmt: skip
@@ -322,7 +326,7 @@ def measure_ppo(ctx: Context, scene: str, n: int) -> dict[str, Any]:
     try:
         trainer.iterate()  # warm-up: collector, first reset, CUDA graphs, allocator
         build_s = time.perf_counter() - t0
-        wall, reported = [], []
+        wall, reported, ratio_error = [], [], []
         for _ in range(a.ppo_iters):
             _sync(dev)
             t1 = time.perf_counter()
@@ -330,9 +334,11 @@ def measure_ppo(ctx: Context, scene: str, n: int) -> dict[str, Any]:
             _sync(dev)
             wall.append(time.perf_counter() - t1)
             reported.append(float(metrics["perf/s_per_iteration"]))
+            ratio_error.append(float(metrics["ppo/initial_ratio_error"]))
         out: dict[str, Any] = {
             "ppo_s_per_iteration": sum(wall) / len(wall),
             "ppo_trainer_s_per_iteration": sum(reported) / len(reported),
+            "ppo_initial_ratio_error": max(ratio_error),
             "ppo_build_s": build_s,
         }
         out["ppo_env_steps_per_s"] = n * a.steps_per_env / out["ppo_s_per_iteration"]
@@ -552,7 +558,9 @@ def format_report(
         "resolve_hardware/with_num_envs, env and policy as pgmt.run builds them (stage-1 policy "
         f"on flat, stage-2 on terrain); 1 warm-up + mean of {args.ppo_iters} timed "
         f"Trainer.iterate() of {args.steps_per_env} steps per env; wandb and progress bar off; "
-        f"{info['recovery']}.",
+        f"{info['recovery']}; float32 matmul precision {args.matmul_precision}. PPO ratio "
+        "error = the largest ppo/initial_ratio_error of the timed iterations (|mean importance "
+        "ratio - 1| on the first minibatch, before any step: 0 when collector and update agree).",
         "- Memory (CUDA; the PPO part of the row): torch peak = torch.cuda.max_memory_allocated "
         "since the part began (torch tensors only); torch reserved = "
         "torch.cuda.max_memory_reserved over the same span (tensors + the allocator's cache); "
