@@ -1,5 +1,6 @@
 """Running observation statistics: merged batches equal the statistics of all samples."""
 
+import pytest
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
@@ -60,6 +61,14 @@ def test_normalized_module_feeds_normalised_inputs_and_writes_only_outputs():
     # mean 2, std 1: (x - 2) / (1 + 0.01)
     torch.testing.assert_close(td["seen"], torch.tensor([[-1.0], [1.0]]) / 1.01)
     torch.testing.assert_close(td["obs", "a"], torch.tensor([[1.0], [3.0]]))
+    two = TensorDictModule(lambda x: (x + 1.0, x - 1.0), in_keys=[("obs", "a")],
+                           out_keys=["kept", ("latent", "dropped")])  # fmt: skip
+    for normalizer in (norm, None):
+        td = TensorDict({"obs": {"a": torch.tensor([[1.0], [3.0]])}}, batch_size=[2])
+        NormalizedModule(normalizer, two, out_keys=["kept"])(td)
+        assert set(td.keys(True, True)) == {("obs", "a"), "kept"}
+    with pytest.raises(ValueError, match=r"out_keys \['action'\] are not outputs"):
+        NormalizedModule(norm, two, out_keys=["action"])
 
 
 def test_load_matching_keeps_shared_keys_and_starts_new_ones_fresh():

@@ -173,10 +173,12 @@ def test_first_minibatch_ratio_is_one_with_normalised_observations(tmp_path):
     trainer.iterate()  # moves the normaliser statistics away from (0, 1)
     assert trainer.normalizer.count(("obs", "proprio")) > 0
     data = next(trainer._collector_iter)
-    assert not torch.allclose(data["action"], data["loc"])  # the collector samples actions
+    ppo = trainer.ppo
+    assert "loc" not in data.keys()  # the rollout keeps only the action and its log-prob
+    loc = trainer.actor(ppo.input_transform(data.copy()))["loc"]
+    assert not torch.allclose(data["action"], loc)  # the collector samples actions
     batch = data.copy()
     trainer.ppo.compute_advantage(batch, final_obs=trainer._final_obs())  # normalises chunks
-    ppo = trainer.ppo
     out = ppo.loss(ppo.input_transform(batch.reshape(-1)))  # what an update minibatch sees
     torch.testing.assert_close(out["mean_ratio"], torch.tensor(1.0))
     assert out["clip_fraction"] == 0

@@ -122,24 +122,32 @@ class ObservationNormalizer(nn.Module):
 
 
 class NormalizedModule(TensorDictModuleBase):
-    """Runs ``module`` on normalised observations; writes only ``module``'s outputs back.
+    """Runs ``module`` on normalised observations; writes only ``out_keys`` back.
 
     The input tensordict keeps its raw observations (the collector stores those). Use it for
     the collector's policy and for evaluation/deployment; the PPO update normalises each
-    minibatch itself and calls the bare modules.
+    minibatch itself and calls the bare modules. ``out_keys`` (default: all of ``module``'s)
+    picks the outputs kept, e.g. the action and its log-prob without the encoder latents.
     """
 
-    def __init__(self, normalizer: ObservationNormalizer | None, module: TensorDictModuleBase):
+    def __init__(
+        self,
+        normalizer: ObservationNormalizer | None,
+        module: TensorDictModuleBase,
+        out_keys: list | None = None,
+    ):
         super().__init__()
         self.normalizer = normalizer
         self.module = module
         self.in_keys = list(module.in_keys)
-        self.out_keys = list(module.out_keys)
+        self.out_keys = list(module.out_keys) if out_keys is None else list(out_keys)
+        unknown = [k for k in self.out_keys if k not in module.out_keys]
+        if unknown:
+            raise ValueError(f"out_keys {unknown} are not outputs of the module {module.out_keys}")
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
-        if self.normalizer is None:
-            return self.module(td)
-        out = self.module(self.normalizer.normalize(td))
+        inputs = td.copy() if self.normalizer is None else self.normalizer.normalize(td)
+        out = self.module(inputs)
         for key in self.out_keys:
             td.set(key, out.get(key))
         return td

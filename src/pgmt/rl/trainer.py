@@ -220,9 +220,13 @@ class Trainer:
         n = self.env.batch_size[0]
         # No policy_device: the collector must act with the very modules PPO updates (with a
         # policy device set it deep-copies the policy when a device compares unequal).
+        # the rollout keeps the action and its log-prob, not the actor's other outputs (encoder
+        # latents, distribution parameters: a quarter of a stage-2 rollout); the update
+        # recomputes them from the observations
+        stored = [self.ppo.loss.tensor_keys.action, self.ppo.log_prob_key]
         self._collector = Collector(
             self.env,
-            self.policy(),
+            NormalizedModule(self.normalizer, self.actor, out_keys=stored),
             frames_per_batch=n * self.cfg.steps_per_env,
             total_frames=-1,
             env_device=self.device,
