@@ -37,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-randomization", action="store_true")
     parser.add_argument("--cuda-graphs", action=argparse.BooleanOptionalAction, default=True,
                         help="capture the env step in CUDA graphs (EnvConfig.cuda_graphs); CUDA only")  # fmt: skip
+    parser.add_argument("--compile", action="store_true",
+                        help="torch.compile the env's tensor work (EnvConfig.compile); the "
+                        "compile happens in the first warm-up step")  # fmt: skip
     parser.add_argument("--motions", choices=("synthetic", "builtin"), default="synthetic",
                         help="two 2-min synthetic clips (few resets) or the built-in set "
                         "(5-9 s clips: an auto-reset every few seconds per env)")  # fmt: skip
@@ -80,16 +83,18 @@ def build_env_and_raw(
     cuda_graphs: bool = True,
     nthread: int = 1,
     terrain=None,
+    compile_: bool = False,
 ):
     """A ``TrackingEnv`` of ``stage`` and a second, raw sim of the same scene, both ``worlds``
-    worlds; ``terrain`` (stage ``inject``): the terrain both stand on. Returns ``(env, raw)``."""
+    worlds; ``terrain`` (stage ``inject``): the terrain both stand on; ``compile_``:
+    ``EnvConfig.compile``. Returns ``(env, raw)``."""
     from pgmt.envs import EnvConfig, RandomizationConfig, TrackingEnv
     from pgmt.sim import build_scene, make_sim
 
     opts = {"nthread": nthread} if backend == "mujoco" else {}
     rz = RandomizationConfig(enabled=randomization)
     cfg = EnvConfig(num_envs=worlds, stage=stage, backend=backend, device=device,
-                    randomization=rz, cuda_graphs=cuda_graphs)  # fmt: skip
+                    randomization=rz, cuda_graphs=cuda_graphs, compile=compile_)  # fmt: skip
     model = build_scene(terrain)
     env = TrackingEnv(cfg, motions, sim=make_sim(backend, model, worlds, device=device, **opts),
                       terrain=terrain)  # fmt: skip
@@ -216,7 +221,8 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
     env, raw = build_env_and_raw(args.stage, n, args.backend, args.device, motions,
                                  randomization=not args.no_randomization,
                                  cuda_graphs=args.cuda_graphs,
-                                 nthread=args.nthread, terrain=terrain)  # fmt: skip
+                                 nthread=args.nthread, terrain=terrain,
+                                 compile_=args.compile)  # fmt: skip
     t = time_env_and_raw(env, raw, steps=args.steps, repeats=args.repeats, warmup=args.warmup,
                          gain_scale=args.gain_scale)  # fmt: skip
     te, tr, we, wr = t["env_s"], t["raw_s"], t["env_wall_s"], t["raw_wall_s"]
@@ -233,6 +239,7 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
         "randomization": not args.no_randomization,
         "cuda_graphs": args.cuda_graphs and env.device.type == "cuda",
         "motions": args.motions,
+        "compile": args.compile,
         "env_steps_per_s": n * args.steps / te,
         "sim_env_steps_per_s": n * args.steps / tr,
         "ratio": te / tr,

@@ -227,6 +227,15 @@ class EnvConfig:
     physics graph (the env's host overhead is otherwise ~1,000 kernel launches per step; about
     2x the env throughput on an H100). No effect on the CPU. Checked against the eager step by
     ``tests/test_envs_gpu.py``."""
+    compile: bool = False
+    """``torch.compile`` (inductor, static shapes, inductor's CUDA graphs off) the step's
+    rewards, terminations and observations, fusing their hundreds of small ops; resets, pushes
+    and the simulator stay eager. On CUDA the compiled kernels run inside the env's own CUDA
+    graphs (``cuda_graphs``). The first step compiles (~20-40 s on 2 CPU cores, less with a
+    warm inductor cache); values agree with the eager step to float rounding (~1e-6), done
+    flags exactly unless a value lies within rounding of a threshold. CPU, 64 worlds: the env
+    step ~10% faster (``python -m pgmt.bench env --compile``). Checked against the eager step
+    by ``tests/test_envs_compile.py``."""
     rewards: RewardConfig = field(default_factory=RewardConfig)
     relaxation: RelaxationConfig = field(default_factory=RelaxationConfig)
     position_correction: PositionCorrectionConfig = field(default_factory=PositionCorrectionConfig)

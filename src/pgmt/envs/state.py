@@ -2,7 +2,7 @@
 
 ``TrackingState`` bundles raw read-outs (robot from the simulator, reference from the motion
 library, already moved into the episode's world placement) and computes the shared derived
-quantities once, lazily (``functools.cached_property``), so a reward term is a few lines.
+quantities once, lazily (`cached_property`, lock-free), so a reward term is a few lines.
 
 Root-centric tracking (decision): the reference bodies are *re-anchored* to the robot: each
 reference body's offset from the reference anchor is rotated by the heading difference
@@ -17,12 +17,32 @@ floating-anchor term's job). Tilt is not removed: a leaning robot shows it in ev
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cached_property
 
 import torch
 from torch import Tensor
 
 from pgmt import rotations as R
+
+
+class cached_property:  # noqa: N801 (named after the functools decorator it replaces)
+    """``functools.cached_property`` without its lock (Python < 3.12 takes an ``RLock`` on
+    every first access, which ``torch.compile`` cannot trace): the value is computed on the
+    first read and stored in the instance ``__dict__``, which later reads find first."""
+
+    def __init__(self, fn) -> None:
+        self.fn = fn
+        self.name = fn.__name__
+        self.__doc__ = fn.__doc__
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        value = self.fn(obj)
+        obj.__dict__[self.name] = value
+        return value
 
 
 def index_or_slice(ids: Tensor) -> slice | Tensor:

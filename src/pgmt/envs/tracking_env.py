@@ -48,6 +48,19 @@ TERRAIN_FAMILIES = ("flat", "slopes", "stairs", "boxes", "rough")
 _NO_SPEC = -1
 # root entries step_mdp drops (TorchRL: "next", the done keys, the reward, the reset flag)
 _STEP_MDP_EXCLUDED = frozenset(("next", "done", "terminated", "truncated", "reward", "_reset"))
+_READOUTS = ("qpos", "qvel", "body_pos_w", "body_quat_w", "body_lin_vel_w", "body_ang_vel_w",
+             "foot_contact_force_w")  # fmt: skip
+
+
+class _Readouts:
+    """The simulator read-outs of one state as plain attributes (the names of `BatchedSim`),
+    read eagerly: what the ``torch.compile``-d parts of a step get instead of the sim, so that
+    they trace no simulator code. ``contact``: also ``body_contact_force_w`` (else None)."""
+
+    def __init__(self, sim, contact: bool) -> None:
+        for name in _READOUTS:
+            setattr(self, name, getattr(sim, name))
+        self.body_contact_force_w = sim.body_contact_force_w if contact else None
 
 
 class TrackingEnv(EnvBase):
@@ -227,6 +240,7 @@ class TrackingEnv(EnvBase):
         instead of by the indices of the envs concerned (cheaper where host reads are free)."""
         self._make_specs()
         self._io = self._io_buffers()
+        self._compiled = None  # EnvConfig.compile: the compiled step parts, built on first use
 
     def __setattr__(self, name: str, value) -> None:
         # EnvBase is an nn.Module, whose __setattr__ costs ~10 µs; rebinding a plain attribute
@@ -419,6 +433,8 @@ class TrackingEnv(EnvBase):
         if self.sync_free:
             return self._step_sync_free(action)
         self.sim.step(self._pre_physics(action))
+        if self.cfg.compile:
+            return self._step_compiled(action)
         reward, terminated, truncated, done, state = self._post_physics(action)
         sel = None
         if bool(done.any()):
@@ -431,6 +447,53 @@ class TrackingEnv(EnvBase):
                            ("truncated", truncated.unsqueeze(-1))):  # fmt: skip
             out._set_str(key, value, validated=True, inplace=False)  # shapes of the specs
         return out
+
+    def _step_compiled(self, action: Tensor) -> TensorDictBase:
+        """`_step` after the physics with ``cfg.compile``: rewards, terminations and
+        observations run compiled; resets (host reads, simulator writes) stay eager."""
+        reward, terminated, truncated, done = self._post_outputs(action)
+        if bool(done.any()):
+            self._record_finished(done, terminated, truncated)
+            self._reset_envs(done)
+        out = self._wrap_obs(self._observe_outputs(done))
+        for key, value in (("reward", reward), ("done", done.unsqueeze(-1)),
+                           ("terminated", terminated.unsqueeze(-1)),
+                           ("truncated", truncated.unsqueeze(-1))):  # fmt: skip
+            out._set_str(key, value, validated=True, inplace=False)  # shapes of the specs
+        return out
+
+    # ---- torch.compile of the step's tensor work (EnvConfig.compile) -------------------------
+    def _post_eager(self, action: Tensor, sim: _Readouts) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        return self._post_physics(action, sim)[:4]
+
+    def _observe_eager(self, reset_mask: Tensor, sim: _Readouts) -> dict[str, Tensor]:
+        return self._observations(self._read_state(sim=sim), reset_mask, sim=sim)
+
+    def _compile_parts(self) -> dict:
+        """``torch.compile`` (inductor, static shapes) of `_post_physics` and `_observations`
+        with their state read; the simulator, resets and pushes stay outside. Inductor's own
+        CUDA graphs stay off: the env captures the compiled kernels in its segment graphs."""
+        opts = dict(backend="inductor", dynamic=False, options={"triton.cudagraphs": False})
+        return {"post": torch.compile(self._post_eager, **opts),
+                "observe": torch.compile(self._observe_eager, **opts)}  # fmt: skip
+
+    def _compiled_part(self, name: str):
+        if self._compiled is None:  # compiled lazily: the first call traces and compiles
+            self._compiled = self._compile_parts()
+        return self._compiled[name]
+
+    def _post_outputs(self, action: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """`_post_physics`'s reward, terminated, truncated, done; compiled with ``cfg.compile``."""
+        if not self.cfg.compile:
+            return self._post_physics(action)[:4]
+        return self._compiled_part("post")(action, _Readouts(self.sim, contact=True))
+
+    def _observe_outputs(self, reset_mask: Tensor) -> dict[str, Tensor]:
+        """The observations of the current state (envs in ``reset_mask [N]`` just reset: their
+        history is filled); compiled with ``cfg.compile``."""
+        if not self.cfg.compile:
+            return self._observations(self._read_state(), reset_sel=reset_mask)
+        return self._compiled_part("observe")(reset_mask, _Readouts(self.sim, contact=False))
 
     def _pre_physics(self, action: Tensor) -> Tensor:
         """Actuator delay and pushes; returns the PD targets ``[N, 29]`` of this step."""
@@ -446,11 +509,14 @@ class TrackingEnv(EnvBase):
             self._push(self.step_count + 1)
         return self._default_q + self._action_scale * applied
 
-    def _post_physics(self, action: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, TrackingState]:
-        """After the physics: rewards ``[N, G]``, terminated/truncated/done ``[N]``, the state."""
+    def _post_physics(
+        self, action: Tensor, sim: _Readouts | None = None
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor, TrackingState]:
+        """After the physics: rewards ``[N, G]``, terminated/truncated/done ``[N]``, the state
+        (``sim``: the read-outs, else ``self.sim``'s)."""
         cfg = self.cfg
         self.step_count += 1
-        state = self._read_state(action=action)
+        state = self._read_state(action=action, sim=sim)
         reward, _ = self.rewards.compute(state)
         reward = torch.nan_to_num(reward, nan=0.0, posinf=0.0, neginf=0.0)  # diverged worlds
         failing = tm.tracking_failure(state, cfg.terminations)
@@ -495,7 +561,7 @@ class TrackingEnv(EnvBase):
 
     def _segment_post(self) -> None:
         io = self._io
-        reward, terminated, truncated, done, _ = self._post_physics(io["action"])
+        reward, terminated, truncated, done = self._post_outputs(io["action"])
         self._record_finished(done, terminated, truncated)
         qpos, qvel = self._start_episodes(done)
         for key, value in (("reward", reward), ("terminated", terminated),
@@ -506,7 +572,7 @@ class TrackingEnv(EnvBase):
     def _segment_observe(self) -> None:
         io = self._io
         self._finish_episodes(io["done"])
-        obs = self._observations(self._read_state(), reset_sel=io["done"])
+        obs = self._observe_outputs(io["done"])
         for key, value in obs.items():
             io[f"obs.{key}"].copy_(value)
 
@@ -587,11 +653,13 @@ class TrackingEnv(EnvBase):
             + self.step_count.to(torch.float32) * self.frame_ratio
         )
 
-    def _read_state(self, action: Tensor | None = None) -> TrackingState:
+    def _read_state(
+        self, action: Tensor | None = None, sim: _Readouts | None = None
+    ) -> TrackingState:
         """This step's `TrackingState`. With ``action`` (the reward read) it has the bodies'
         contact forces; without (a read for observations only) ``body_contact_force_w`` is None:
-        no observation uses it."""
-        sim = self.sim
+        no observation uses it. ``sim``: the read-outs (default: ``self.sim``'s)."""
+        sim = self.sim if sim is None else sim
         ref = self.reference.read(self.clip_id, self._frames())
         self._ref = ref
         self._at_end = ref.at_end
@@ -677,7 +745,9 @@ class TrackingEnv(EnvBase):
     def _observe(
         self, state: TrackingState, reset_sel: Tensor | None, push_history: bool = True
     ) -> TensorDict:
-        obs = self._observations(state, reset_sel, push_history)
+        return self._wrap_obs(self._observations(state, reset_sel, push_history))
+
+    def _wrap_obs(self, obs: dict[str, Tensor]) -> TensorDict:
         # the env's own tensors, of the specs' shapes on its device: no validation pass
         size = self.batch_size
         return TensorDict._new_unsafe(
@@ -686,13 +756,18 @@ class TrackingEnv(EnvBase):
         )  # fmt: skip
 
     def _observations(
-        self, state: TrackingState, reset_sel: Tensor | None, push_history: bool = True
+        self,
+        state: TrackingState,
+        reset_sel: Tensor | None,
+        push_history: bool = True,
+        sim: _Readouts | None = None,
     ) -> dict[str, Tensor]:
         n = self.cfg.num_envs
+        sim = self.sim if sim is None else sim
         rot = R.quat_to_matrix(state.anchor_quat_w)  # [N, 3, 3]
         anchor_ori = ob.anchor_ori_6d_from_matrices(rot, self._ref.root_rot_w)
         o_clean = torch.cat(
-            (anchor_ori, self.sim.qvel[:, 3:6], state.joint_pos - self._default_q, state.joint_vel),
+            (anchor_ori, sim.qvel[:, 3:6], state.joint_pos - self._default_q, state.joint_vel),
             dim=-1,
         )  # [N, 67]: everything but the previous action
         if self.cfg.randomization.enabled:

@@ -1,0 +1,152 @@
+"""``EnvConfig.compile``: the ``torch.compile``-d step against the eager step, on the CPU.
+
+Both envs get the same seed and actions, so they draw the same episodes and step the same
+physics; only the compiled rewards, terminations and observations may differ, by float
+rounding (inductor fuses and reorders float ops). Done flags must agree exactly. Covered: the
+index path (the CPU default) and the sync-free path (the CUDA default, here without CUDA
+graphs), in stage 1 and stage 2 (terrain, elevation map, relaxation).
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from torch._dynamo.utils import counters
+
+from pgmt import robot
+from pgmt.envs import EnvConfig, RandomizationConfig, TrackingEnv
+from pgmt.envs.config import TerminationConfig
+from pgmt.envs.recovery import RecoveryPool
+from pgmt.motion.library import MotionLibrary
+from pgmt.motion.process import process_clip
+from pgmt.motion.testing import synthetic_raw_clip
+from pgmt.sim import default_state
+from pgmt.terrain import TerrainConfig, generate_terrain
+
+N = 6
+STEPS = 40
+
+
+@pytest.fixture(scope="module")
+def world():
+    terrain = generate_terrain(
+        TerrainConfig(tile_size_m=4.0, num_levels=3, num_cols=5, border_m=1.0), seed=0
+    )
+    clips = [
+        process_clip(synthetic_raw_clip(num_frames=120, name=f"c{i}", speed=s))
+        for i, s in enumerate((0.2, 0.5))
+    ]
+    return terrain, MotionLibrary(clips)
+
+
+def _env(world, stage: str, sync_free: bool, compile_: bool, seed: int) -> TrackingEnv:
+    terrain, lib = world
+    qpos, qvel = default_state(2, root_height=0.15)  # a 'fallen' recovery pool of two states
+    qpos[:, 3:7] = torch.tensor([0.7071068, 0.0, -0.7071068, 0.0])
+    # pushes every 2-5 steps, tight failure thresholds (terminations within the 0.3 s horizon)
+    cfg = EnvConfig(
+        num_envs=N, stage=stage, compile=compile_, seed=seed,
+        randomization=RandomizationConfig(push_interval_s=(0.04, 0.1)),
+        terminations=TerminationConfig(horizon_s=0.3, anchor_height=0.08, ee_height=0.08,
+                                       recovery_grace_s=0.1),
+    )  # fmt: skip
+    env = TrackingEnv(cfg, lib, terrain=terrain if stage == "inject" else None,
+                      recovery_pool=RecoveryPool(qpos, qvel))  # fmt: skip
+    env.sync_free = sync_free
+    return env
+
+
+def _rollout(env: TrackingEnv, actions: torch.Tensor):
+    td = env.reset()
+    rollout = []
+    for action in actions:
+        td["action"] = action
+        out, td = env.step_and_maybe_reset(td)
+        rollout.append(out)
+    return torch.stack(rollout)
+
+
+def _assert_agree(eager, compiled) -> None:
+    """Done flags equal; rewards and observations (root: each reset's first one) within 1e-5,
+    the elevation map within 1e-4 (bilinear terrain heights: a stair's slope of ~4 m/m turns
+    the ~2e-6 m rounding of a world xy at 20 m into ~1e-5 m)."""
+    for key in ("done", "terminated", "truncated"):
+        assert torch.equal(compiled["next", key], eager["next", key]), key
+    torch.testing.assert_close(compiled["next", "reward"], eager["next", "reward"],
+                               rtol=0, atol=1e-5)  # fmt: skip
+    for root in (("obs",), ("next", "obs")):
+        for name, value in eager[root].items():
+            atol = 1e-4 if name == "elevation" else 1e-5
+            torch.testing.assert_close(compiled[(*root, name)], value, rtol=0, atol=atol,
+                                       equal_nan=True, msg=f"{root} {name}")  # fmt: skip
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("stage", "sync_free"), [("pretrain", False), ("inject", True)])
+def test_compiled_step_matches_eager(world, stage, sync_free):
+    gen = torch.Generator().manual_seed(1)
+    actions = 0.6 * torch.randn(STEPS, N, robot.NUM_JOINTS, generator=gen)
+    counters.clear()
+    a, b = (_env(world, stage, sync_free, compile_=flag, seed=0) for flag in (False, True))
+    eager, compiled = _rollout(a, actions), _rollout(b, actions)
+    assert b._compiled is not None and a._compiled is None
+    assert not counters["graph_break"], dict(counters["graph_break"])
+    assert eager["next", "done"].sum() >= N, "the rollout should contain resets"
+    assert eager["next", "terminated"].any() and eager["next", "truncated"].any()
+    _assert_agree(eager, compiled)
+    for name in ("clip_id", "start_frame", "episode_seed", "step_count", "fail_count"):
+        assert torch.equal(getattr(a, name), getattr(b, name)), name
+    torch.testing.assert_close(a.history.buf, b.history.buf, rtol=0, atol=1e-5)
+    assert a.episode_stats() == pytest.approx(b.episode_stats(), rel=1e-5, nan_ok=True)
+    # a second compiled env, on the other step path, reuses the compiled code (no guard is on
+    # the env object): it must compute with its own tensors, not the first env's
+    c, d = (_env(world, stage, not sync_free, compile_=flag, seed=7) for flag in (False, True))
+    eager2, compiled2 = _rollout(c, actions), _rollout(d, actions)
+    assert not torch.equal(eager2["next", "reward"], eager["next", "reward"])
+    _assert_agree(eager2, compiled2)
+
+
+@pytest.mark.gpu
+@pytest.mark.slow
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_cuda_compiled_graph_step_equals_the_eager_step():
+    """CUDA, mjwarp: the compiled step captured in the env's CUDA graphs against the eager,
+    uncompiled, ungraphed step, every episode fixed by a spec. mujoco-warp's contact solver is
+    not bitwise reproducible, so a second eager run sets the noise level (as in
+    ``tests/test_envs_gpu.py``); the compiled run may not drift further."""
+    dev = torch.device("cuda")
+    n = 64
+    lib = MotionLibrary.from_config(device="cuda")
+    gen = torch.Generator(device="cuda").manual_seed(3)
+    actions = 0.5 * torch.randn(40, n, robot.NUM_JOINTS, device=dev, generator=gen)
+    ids = torch.arange(n, device=dev)
+    rollouts, envs = [], []
+    for fast in (False, False, True):
+        cfg = EnvConfig(num_envs=n, backend="mjwarp", device="cuda", cuda_graphs=fast,
+                        compile=fast, terminations=TerminationConfig(horizon_s=0.3))  # fmt: skip
+        env = TrackingEnv(cfg, lib)
+        envs.append(env)
+        env.set_episode_specs(ids, ids % lib.num_clips, 3 * ids % 50, ids)
+        td = env.reset()
+        outs = []
+        for t in range(40):
+            env.set_episode_specs(ids, ids % lib.num_clips, (3 * ids + t + 1) % 50,
+                                  1000 * (t + 1) + ids)  # fmt: skip
+            td["action"] = actions[t]
+            out, td = env.step_and_maybe_reset(td)
+            outs.append(out)
+        rollouts.append(torch.stack(outs))
+    eager, eager2, fast = rollouts
+    assert envs[2]._graphs is not None and envs[2]._compiled is not None
+    assert eager["next", "done"].sum() >= n
+
+    def gap(a, b, key) -> float:
+        x, y = a["next", *key], b["next", *key]
+        both = torch.isfinite(x) & torch.isfinite(y)
+        return float((x - y)[both].abs().max())
+
+    for key in (("reward",), ("obs", "proprio"), ("obs", "privileged"), ("obs", "reference")):
+        noise = gap(eager2, eager, key)
+        assert gap(fast, eager, key) <= 2 * noise + 1e-4, (key, gap(fast, eager, key), noise)
+    if torch.equal(eager2["next", "done"], eager["next", "done"]):
+        assert torch.equal(fast["next", "done"], eager["next", "done"])
