@@ -258,3 +258,44 @@ def test_compact_rollout_gives_the_advantages_of_the_full_one(tmp_path):
     trainer.ppo.compute_advantage(compact, final_obs=wrong)
     live = ~data["next", "done"][:, -1].squeeze(-1)
     assert (compact["value_target"][live, -1] - full["value_target"][live, -1]).abs().max() > 1e-4
+
+
+def _toy_trainer(tmp_path, micro_batches: int) -> Trainer:
+    torch.manual_seed(0)
+    env = ToyReachEnv(30, seed=0)
+    actor, critic = make_toy_actor_critic(env)
+    cfg = TrainerConfig(seed=0, wandb=False, progress_bar=False, steps_per_env=8)
+    return Trainer(env, actor, critic, PPOConfig(micro_batches=micro_batches), cfg, tmp_path)
+
+
+def test_micro_batches_accumulate_the_minibatch_gradient(tmp_path):
+    """A minibatch split into uneven chunks (60 samples into 7) gives the gradient and the
+    metrics of the whole minibatch (unweighted chunk losses would give 7x the gradient); a
+    whole iteration with chunks ends at the parameters of one without."""
+    grads, means = [], []
+    for k in (1, 7):
+        trainer = _toy_trainer(tmp_path / f"grad{k}", k)
+        trainer._make_collector()
+        data = next(trainer._collector_iter)
+        ppo = trainer.ppo
+        ppo.compute_advantage(data, final_obs=trainer._final_obs())
+        flat = data.reshape(-1)
+        index = torch.randperm(flat.numel(), generator=torch.Generator().manual_seed(0))[:60]
+        ppo.optimizer.zero_grad(set_to_none=True)
+        step, ratio = ppo._accumulate_gradients(flat, index, ("clip_fraction", "loss_critic"))
+        grads.append([p.grad.clone() for p in ppo.params])
+        means.append(torch.cat([step, ratio.reshape(1)]))
+    for whole, split in zip(*grads, strict=True):
+        torch.testing.assert_close(split, whole, rtol=1e-5, atol=1e-7)
+    torch.testing.assert_close(means[1], means[0], rtol=1e-5, atol=1e-7)
+    runs = []
+    for k in (1, 7):
+        trainer = _toy_trainer(tmp_path / f"iter{k}", k)
+        metrics = trainer.iterate()
+        runs.append((metrics, [p.detach().clone() for p in trainer.ppo.params]))
+    (m1, p1), (m7, p7) = runs
+    for a, b in zip(p1, p7, strict=True):
+        torch.testing.assert_close(b, a, rtol=1e-4, atol=1e-6)
+    assert m7["ppo/approx_kl"] == pytest.approx(m1["ppo/approx_kl"], rel=1e-3, abs=1e-7)
+    with pytest.raises(ValueError, match="micro_batches=200 chunks"):
+        _toy_trainer(tmp_path / "too_many", 200).iterate()

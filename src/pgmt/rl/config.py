@@ -27,6 +27,10 @@ class PPOConfig:
     """Passes over each collected batch."""
     num_minibatches: int = 4
     """Minibatches per epoch (the N*T batch is shuffled and split evenly)."""
+    micro_batches: int = 1
+    """Chunks each minibatch's forward/backward is split into, gradients accumulated (and the
+    critic's chunks for GAE as small): the same update, to float rounding, with ~1/k of the
+    activation memory, for large env counts."""
     lr: float = 1e-3
     """Initial Adam learning rate."""
     adaptive_lr: bool = True
@@ -47,7 +51,7 @@ class PPOConfig:
             raise ValueError(
                 f"gamma={self.gamma}, lmbda={self.lmbda}: need 0<gamma<=1, 0<=lmbda<=1"
             )
-        for name in ("num_epochs", "num_minibatches"):
+        for name in ("num_epochs", "num_minibatches", "micro_batches"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
         if not (0.0 < self.lr_min <= self.lr <= self.lr_max):

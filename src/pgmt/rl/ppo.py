@@ -163,7 +163,7 @@ class PPOUpdate:
         if batch.batch_dims != 2:
             raise ValueError(f"batch must be [N, T], got batch_size {tuple(batch.batch_size)}")
         n, t = batch.batch_size
-        chunk = max(1, (n * t) // self.cfg.num_minibatches)
+        chunk = max(1, (n * t) // (self.cfg.num_minibatches * self.cfg.micro_batches))
         reward = batch.get(("next", "reward"))
         if reward.shape[-1] != len(self.reward_groups) or reward.dim() != 3:
             raise ValueError(
@@ -219,6 +219,30 @@ class PPOUpdate:
         for group in self.optimizer.param_groups:
             group["lr"] = self.lr
 
+    def _accumulate_gradients(
+        self, flat: TensorDictBase, index: torch.Tensor, names: tuple[str, ...]
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Backward of the loss of the minibatch ``flat[index]``, in ``cfg.micro_batches``
+        chunks whose losses are weighted by their share of it (the gradient of the whole
+        minibatch's mean loss). Returns the minibatch means of ``names`` and of the k3 KL
+        term ``[len(names) + 1]``, and of the importance ratio ``[]`` (all detached)."""
+        size = index.numel()
+        means = torch.zeros(len(names) + 1, device=flat.device)
+        mean_ratio = torch.zeros((), device=flat.device)
+        for chunk in index.tensor_split(self.cfg.micro_batches):
+            share = chunk.numel() / size
+            out = self.loss(self.input_transform(flat[chunk]))
+            total = out["loss_objective"] + out["loss_critic"]
+            if "loss_entropy" in out.keys():
+                total = total + out["loss_entropy"]
+            (total * share).backward()
+            zero = torch.zeros((), device=flat.device)
+            kl = out["mean_ratio"] - 1.0 + out["kl_approx"]
+            values = [out.get(k, zero).detach() for k in names] + [kl.detach()]
+            means += share * torch.stack(values)
+            mean_ratio += share * out["mean_ratio"].detach()
+        return means, mean_ratio
+
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         """Epochs x minibatches of clipped PPO on ``batch`` (after :meth:`compute_advantage`).
 
@@ -233,6 +257,11 @@ class PPOUpdate:
             raise ValueError(
                 f"batch of {m} samples cannot fill {self.cfg.num_minibatches} minibatches"
             )
+        if size < self.cfg.micro_batches:
+            raise ValueError(
+                f"minibatches of {size} samples cannot be split into "
+                f"ppo.micro_batches={self.cfg.micro_batches} chunks"
+            )
         names = ("clip_fraction", "entropy", "loss_objective", "loss_critic")
         sums = torch.zeros(len(names) + 2, device=flat.device)  # ..., grad_norm, approx_kl
         count = 0
@@ -240,24 +269,21 @@ class PPOUpdate:
         for _ in range(self.cfg.num_epochs):
             perm = torch.randperm(m, generator=self.generator).to(flat.device)
             for i in range(self.cfg.num_minibatches):
-                out = self.loss(self.input_transform(flat[perm[i * size : (i + 1) * size]]))
+                self.optimizer.zero_grad(set_to_none=True)
+                step, mean_ratio = self._accumulate_gradients(
+                    flat, perm[i * size : (i + 1) * size], names
+                )
                 # k3 estimator of KL(old || new): mean(r - 1 - log r) = mean_ratio - 1 + kl_approx
-                kl = all_reduce_mean((out["mean_ratio"] - 1.0 + out["kl_approx"]).detach())
+                kl = all_reduce_mean(step[-1])
                 kl_value = kl.item()
                 if count == 0:  # no step taken yet: the ratio is 1 unless the data are stale
-                    ratio_error = abs(out["mean_ratio"].item() - 1.0)
+                    ratio_error = abs(mean_ratio.item() - 1.0)
                 if self.cfg.adaptive_lr and math.isfinite(kl_value):
                     self._adapt_lr(kl_value)
-                total = out["loss_objective"] + out["loss_critic"]
-                if "loss_entropy" in out.keys():
-                    total = total + out["loss_entropy"]
-                self.optimizer.zero_grad(set_to_none=True)
-                total.backward()
                 all_reduce_gradients(self.params)
                 grad_norm = torch.nn.utils.clip_grad_norm_(self.params, self.cfg.max_grad_norm)
                 self.optimizer.step()
-                step = [out.get(k, torch.zeros((), device=flat.device)).detach() for k in names]
-                sums += torch.stack([*step, grad_norm.detach(), kl.reshape(())])
+                sums += torch.cat([step[:-1], grad_norm.detach().reshape(1), kl.reshape(1)])
                 count += 1
         mean = (sums / count).tolist()
         metrics = {
