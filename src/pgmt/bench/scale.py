@@ -150,6 +150,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="env step in CUDA graphs (EnvConfig.cuda_graphs), env and PPO columns; CUDA only")  # fmt: skip
     parser.add_argument("--matmul-precision", choices=("highest", "high"), default="highest",
                         help="float32 matmuls in PPO: highest (float32) or high (TF32)")  # fmt: skip
+    parser.add_argument("--compile", action="store_true",
+                        help="env.compile: torch.compile the env step's tensor work (env and PPO columns)")  # fmt: skip
+    parser.add_argument("--micro-batches", type=int, default=1,
+                        help="PPO: ppo.micro_batches (chunks per minibatch; less memory)")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="also print the rows as JSON lines")
     parser.add_argument("--out", type=Path, default=None, help="append the markdown to FILE")
 
@@ -265,17 +269,18 @@ def resolve_device(device: str, backend: str) -> tuple[str, str]:
 def make_context(args: argparse.Namespace, tmp_dir: Path) -> Context:
     """Resolve the device and build the PPO ``RunConfig`` (training defaults, no wandb/bar)."""
     from pgmt.envs.config import EnvConfig, RecoveryConfig
-    from pgmt.rl.config import TrainerConfig
+    from pgmt.rl.config import PPOConfig, TrainerConfig
     from pgmt.run import resolve_hardware
     from pgmt.runconfig import RunConfig
 
     device, backend = resolve_device(args.device, args.backend)
     trainer = TrainerConfig(wandb=False, progress_bar=False, steps_per_env=args.steps_per_env)
+    ppo = PPOConfig(micro_batches=args.micro_batches)
     env = EnvConfig(recovery=RecoveryConfig(enabled=args.recovery == "pool"),
-                    cuda_graphs=args.cuda_graphs)  # fmt: skip
+                    cuda_graphs=args.cuda_graphs, compile=args.compile)  # fmt: skip
     cfg = RunConfig(device=device, backend=backend, num_envs=max(args.worlds),
                     matmul_precision=args.matmul_precision, cache_dir=str(tmp_dir / "cache"),
-                    trainer=trainer, env=env)  # fmt: skip
+                    trainer=trainer, ppo=ppo, env=env)  # fmt: skip
     cfg = resolve_hardware(cfg)
     return Context(args=args, device=torch.device(cfg.device), backend=cfg.backend,
                    run_cfg=cfg, tmp_dir=tmp_dir)  # fmt: skip
@@ -289,7 +294,7 @@ def measure_physics(ctx: Context, scene: str, n: int) -> dict[str, Any]:
     env, raw = build_env_and_raw(SCENES[scene], n, ctx.backend, str(ctx.device),
                                  ctx.bench_motions, randomization=True, nthread=a.nthread,
                                  terrain=ctx.terrain_of(scene),
-                                 cuda_graphs=a.cuda_graphs)  # fmt: skip
+                                 cuda_graphs=a.cuda_graphs, compile_=a.compile)  # fmt: skip
     build_s = time.perf_counter() - t0
     t = time_env_and_raw(env, raw, steps=a.steps, repeats=a.repeats, warmup=a.warmup,
                          gain_scale=a.gain_scale)  # fmt: skip
@@ -465,7 +470,8 @@ def _reconstructed(args: argparse.Namespace) -> list[str]:
     out = []
     for action_key in ("device", "backend", "scenes", "worlds", "ppo_worlds", "steps", "repeats",
                        "warmup", "gain_scale", "motions", "nthread", "ppo_iters",
-                       "steps_per_env", "recovery"):  # fmt: skip
+                       "steps_per_env", "recovery", "matmul_precision",
+                       "micro_batches"):  # fmt: skip
         value = getattr(args, action_key)
         if value is None:
             continue
@@ -475,6 +481,7 @@ def _reconstructed(args: argparse.Namespace) -> list[str]:
     return (
         out + (["--skip-ppo"] if args.skip_ppo else [])
         + ([] if args.cuda_graphs else ["--no-cuda-graphs"])
+        + (["--compile"] if args.compile else [])
     )  # fmt: skip
 
 
@@ -548,7 +555,8 @@ def format_report(
         f"- Device {info['device']}, backend {info['backend']}; torch {v['torch']}, mujoco "
         f"{v['mujoco']}, mujoco-warp {v['mujoco_warp']}, warp {v['warp']}.",
         f"- Timing: {info['timing']}. Env step in CUDA graphs: "
-        f"{'yes' if info['cuda_graphs'] else 'no'}.",
+        f"{'yes' if info['cuda_graphs'] else 'no'}. Env step compiled (env.compile): "
+        f"{'yes' if args.compile else 'no'}.",
         f"- raw/env: flat = `build_scene(None)` + stage `pretrain` env, terrain = "
         f"`generate_terrain(TerrainConfig(), seed=0)` + stage `inject` env; gain scale "
         f"{args.gain_scale:g}, randomisation on, {args.motions} motions, zero actions; fastest of "
@@ -558,7 +566,8 @@ def format_report(
         "resolve_hardware/with_num_envs, env and policy as pgmt.run builds them (stage-1 policy "
         f"on flat, stage-2 on terrain); 1 warm-up + mean of {args.ppo_iters} timed "
         f"Trainer.iterate() of {args.steps_per_env} steps per env; wandb and progress bar off; "
-        f"{info['recovery']}; float32 matmul precision {args.matmul_precision}. PPO ratio "
+        f"{info['recovery']}; float32 matmul precision {args.matmul_precision}; "
+        f"{args.micro_batches} micro-batch(es) per minibatch. PPO ratio "
         "error = the largest ppo/initial_ratio_error of the timed iterations (|mean importance "
         "ratio - 1| on the first minibatch, before any step: 0 when collector and update agree).",
         "- Memory (CUDA; the PPO part of the row): torch peak = torch.cuda.max_memory_allocated "
