@@ -144,7 +144,8 @@ def parse_saved(mapping: Mapping[str, Any]) -> RunConfig:
 
 
 # keys that change how a stage-1 run is executed, logged or checkpointed, not what it learns
-_UNSHAPING_ENV_KEYS = ("stage", "cuda_graphs")
+_UNSHAPING_ENV_KEYS = ("stage", "cuda_graphs", "compile")
+_UNSHAPING_PPO_KEYS = ("micro_batches",)  # the same update to float rounding
 _UNSHAPING_TRAINER_KEYS = ("stage", "time_budget_s", "save_every", "plot_every", "progress_bar",
                            "wandb", "wandb_project")  # fmt: skip
 
@@ -153,7 +154,8 @@ def pretrain_key(cfg: RunConfig) -> str:
     """Identity of the stage-1 run a config asks for: everything that shapes stage 1.
 
     Two rows whose stage 1 would train identically (e.g. ``ours`` and ``cnn``) share it;
-    logging, checkpoint cadence, call budgets and CUDA-graph replay do not count.
+    logging, checkpoint cadence, call budgets, CUDA-graph replay, compilation of the env
+    step and micro-batching do not count.
     """
     shaping = {
         "seed": cfg.seed,
@@ -164,7 +166,7 @@ def pretrain_key(cfg: RunConfig) -> str:
         "sampler": to_mapping(cfg.sampler),
         "env": {k: v for k, v in to_mapping(cfg.env).items() if k not in _UNSHAPING_ENV_KEYS},
         "model": {k: v for k, v in to_mapping(cfg.model).items() if k not in ("terrain",)},
-        "ppo": to_mapping(cfg.ppo),
+        "ppo": {k: v for k, v in to_mapping(cfg.ppo).items() if k not in _UNSHAPING_PPO_KEYS},
         "trainer": {
             k: v for k, v in to_mapping(cfg.trainer).items() if k not in _UNSHAPING_TRAINER_KEYS
         },
