@@ -463,10 +463,12 @@ class TrackingEnv(EnvBase):
         return out
 
     # ---- torch.compile of the step's tensor work (EnvConfig.compile) -------------------------
-    def _post_eager(self, action: Tensor, sim: _Readouts) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    def _post_traced(self, action: Tensor, sim: _Readouts) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """What the compiled "post" part computes: `_post_physics` without the state."""
         return self._post_physics(action, sim)[:4]
 
-    def _observe_eager(self, reset_mask: Tensor, sim: _Readouts) -> dict[str, Tensor]:
+    def _observe_traced(self, reset_mask: Tensor, sim: _Readouts) -> dict[str, Tensor]:
+        """What the compiled "observe" part computes: state read and observations."""
         return self._observations(self._read_state(sim=sim), reset_mask, sim=sim)
 
     def _compile_parts(self) -> dict:
@@ -474,8 +476,8 @@ class TrackingEnv(EnvBase):
         with their state read; the simulator, resets and pushes stay outside. Inductor's own
         CUDA graphs stay off: the env captures the compiled kernels in its segment graphs."""
         opts = dict(backend="inductor", dynamic=False, options={"triton.cudagraphs": False})
-        return {"post": torch.compile(self._post_eager, **opts),
-                "observe": torch.compile(self._observe_eager, **opts)}  # fmt: skip
+        return {"post": torch.compile(self._post_traced, **opts),
+                "observe": torch.compile(self._observe_traced, **opts)}  # fmt: skip
 
     def _compiled_part(self, name: str):
         if self._compiled is None:  # compiled lazily: the first call traces and compiles
