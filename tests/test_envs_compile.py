@@ -18,25 +18,15 @@ from pgmt.envs import EnvConfig, RandomizationConfig, TrackingEnv
 from pgmt.envs.config import TerminationConfig
 from pgmt.envs.recovery import RecoveryPool
 from pgmt.motion.library import MotionLibrary
-from pgmt.motion.process import process_clip
-from pgmt.motion.testing import synthetic_raw_clip
 from pgmt.sim import default_state
-from pgmt.terrain import TerrainConfig, generate_terrain
 
 N = 6
 STEPS = 40
 
 
 @pytest.fixture(scope="module")
-def world():
-    terrain = generate_terrain(
-        TerrainConfig(tile_size_m=4.0, num_levels=3, num_cols=5, border_m=1.0), seed=0
-    )
-    clips = [
-        process_clip(synthetic_raw_clip(num_frames=120, name=f"c{i}", speed=s))
-        for i, s in enumerate((0.2, 0.5))
-    ]
-    return terrain, MotionLibrary(clips)
+def world(two_clip_world):
+    return two_clip_world
 
 
 def _env(world, stage: str, sync_free: bool, compile_: bool, seed: int) -> TrackingEnv:
