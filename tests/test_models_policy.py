@@ -254,3 +254,28 @@ def test_stage2_config_round_trip():
     rebuilt.load_state_dict(stage2.state_dict(), strict=True)
     td = _obs(4)
     assert torch.equal(rebuilt.actor(td.clone())["loc"], stage2.actor(td.clone())["loc"])
+
+
+@pytest.mark.slow
+def test_compiled_parts_give_the_eager_values_gradients_and_state_dict():
+    torch.manual_seed(0)
+    eager = _trained(build_policy(PolicyConfig(priv_dim=P, perception=True)))
+    compiled = _trained(build_policy(PolicyConfig(priv_dim=P, perception=True)))
+    compiled.load_state_dict(eager.state_dict())
+    compiled.compile_parts()
+    assert list(compiled.state_dict()) == list(eager.state_dict())
+    outputs, grads = [], []
+    inputs = [_obs(6), _obs(5)]  # a second batch size recompiles (dynamic batch dimension)
+    for policy in (eager, compiled):
+        for data in inputs:
+            policy.zero_grad()
+            data = data.clone()
+            with set_interaction_type(InteractionType.DETERMINISTIC):
+                out = policy.critic(policy.actor(data))
+            (out["loc"].square().sum() + out["state_value"].sum()).backward()
+            outputs.append(torch.cat([out["loc"], out["state_value"]], -1))
+            grads.append(torch.cat([torch.zeros_like(p).flatten() if p.grad is None
+                                    else p.grad.flatten() for p in policy.parameters()]))  # fmt: skip
+    for e, c in zip(outputs[:2] + grads[:2], outputs[2:] + grads[2:], strict=True):
+        torch.testing.assert_close(c, e, rtol=1e-4, atol=1e-5)
+    assert compiled.history._compiled_call_impl is not None  # the compiled path ran

@@ -141,7 +141,8 @@ def recovery_pool(cfg: RunConfig) -> Path:
 
 
 def build_policy_for(cfg: RunConfig, env, stage: str):
-    """The policy of ``stage`` sized to ``env`` (privileged width, reward groups, K)."""
+    """The policy of ``stage`` sized to ``env`` (privileged width, reward groups, K); its parts
+    compiled with ``trainer.compile_model``."""
     from pgmt.models import build_policy
 
     priv_dim = env.observation_spec["obs", "privileged"].shape[-1]
@@ -153,7 +154,10 @@ def build_policy_for(cfg: RunConfig, env, stage: str):
         reward_groups=list(env.reward_groups),
         perception=stage == "inject",
     )
-    return build_policy(model_cfg).to(env.device)
+    policy = build_policy(model_cfg).to(env.device)
+    if cfg.trainer.compile_model:
+        policy.compile_parts()
+    return policy
 
 
 def load_motions(cfg: RunConfig):

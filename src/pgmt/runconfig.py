@@ -147,15 +147,15 @@ def parse_saved(mapping: Mapping[str, Any]) -> RunConfig:
 _UNSHAPING_ENV_KEYS = ("stage", "cuda_graphs", "compile")
 _UNSHAPING_PPO_KEYS = ("micro_batches",)  # the same update to float rounding
 _UNSHAPING_TRAINER_KEYS = ("stage", "time_budget_s", "save_every", "plot_every", "progress_bar",
-                           "wandb", "wandb_project")  # fmt: skip
+                           "wandb", "wandb_project", "compile_model")  # fmt: skip
 
 
 def pretrain_key(cfg: RunConfig) -> str:
     """Identity of the stage-1 run a config asks for: everything that shapes stage 1.
 
     Two rows whose stage 1 would train identically (e.g. ``ours`` and ``cnn``) share it;
-    logging, checkpoint cadence, call budgets, CUDA-graph replay, compilation of the env
-    step and micro-batching do not count.
+    logging, checkpoint cadence, call budgets, CUDA-graph replay, compilation (env step,
+    model) and micro-batching do not count.
     """
     shaping = {
         "seed": cfg.seed,

@@ -152,6 +152,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="float32 matmuls in PPO: highest (float32) or high (TF32)")  # fmt: skip
     parser.add_argument("--compile", action="store_true",
                         help="env.compile: torch.compile the env step's tensor work (env and PPO columns)")  # fmt: skip
+    parser.add_argument("--compile-model", action="store_true",
+                        help="PPO: trainer.compile_model (torch.compile the policy's parts)")  # fmt: skip
     parser.add_argument("--micro-batches", type=int, default=1,
                         help="PPO: ppo.micro_batches (chunks per minibatch; less memory)")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="also print the rows as JSON lines")
@@ -274,7 +276,8 @@ def make_context(args: argparse.Namespace, tmp_dir: Path) -> Context:
     from pgmt.runconfig import RunConfig
 
     device, backend = resolve_device(args.device, args.backend)
-    trainer = TrainerConfig(wandb=False, progress_bar=False, steps_per_env=args.steps_per_env)
+    trainer = TrainerConfig(wandb=False, progress_bar=False, steps_per_env=args.steps_per_env,
+                            compile_model=args.compile_model)  # fmt: skip
     ppo = PPOConfig(micro_batches=args.micro_batches)
     env = EnvConfig(recovery=RecoveryConfig(enabled=args.recovery == "pool"),
                     cuda_graphs=args.cuda_graphs, compile=args.compile)  # fmt: skip
@@ -482,6 +485,7 @@ def _reconstructed(args: argparse.Namespace) -> list[str]:
         out + (["--skip-ppo"] if args.skip_ppo else [])
         + ([] if args.cuda_graphs else ["--no-cuda-graphs"])
         + (["--compile"] if args.compile else [])
+        + (["--compile-model"] if args.compile_model else [])
     )  # fmt: skip
 
 
@@ -567,7 +571,8 @@ def format_report(
         f"on flat, stage-2 on terrain); 1 warm-up + mean of {args.ppo_iters} timed "
         f"Trainer.iterate() of {args.steps_per_env} steps per env; wandb and progress bar off; "
         f"{info['recovery']}; float32 matmul precision {args.matmul_precision}; "
-        f"{args.micro_batches} micro-batch(es) per minibatch. PPO ratio "
+        f"{args.micro_batches} micro-batch(es) per minibatch; policy parts compiled "
+        f"(trainer.compile_model): {'yes' if args.compile_model else 'no'}. PPO ratio "
         "error = the largest ppo/initial_ratio_error of the timed iterations (|mean importance "
         "ratio - 1| on the first minibatch, before any step: 0 when collector and update agree).",
         "- Memory (CUDA; the PPO part of the row): torch peak = torch.cuda.max_memory_allocated "

@@ -153,6 +153,15 @@ class PGMTPolicy(nn.Module):
         """Width of ``"state_value"``: G (split) or 1 (aggregate)."""
         return self.critic_head.num_values
 
+    def compile_parts(self) -> None:
+        """``torch.compile`` each part in place (`nn.Module.compile`: the state dict and the
+        wrappers stay as they are). Acting, GAE's values and the PPO update (forward and
+        backward) then run inductor's fused kernels; each new batch size compiles once more
+        (after the second, with a dynamic batch dimension)."""
+        for part in (self.history, self.terrain, self.ifm, self.actor_head, self.critic_head):
+            if part is not None:
+                part.compile()
+
     def parameter_counts(self) -> dict[str, int]:
         """Trainable parameters per part and in total (each shared tensor counted once)."""
         parts = {

@@ -95,6 +95,9 @@ class TrainerConfig:
     """W&B project name."""
     progress_bar: bool = True
     """Show a tqdm progress bar (rank 0 only)."""
+    compile_model: bool = False
+    """``torch.compile`` the policy's parts (`PGMTPolicy.compile_parts`) for acting and the
+    update; the first iterations pay the compile."""
 
     def __post_init__(self) -> None:
         for name in ("steps_per_env", "max_iterations", "save_every", "plot_every"):
