@@ -4,7 +4,8 @@ Both envs get the same seed and actions, so they draw the same episodes and step
 physics; only the compiled rewards, terminations and observations may differ, by float
 rounding (inductor fuses and reorders float ops). Done flags must agree exactly. Covered: the
 index path (the CPU default) and the sync-free path (the CUDA default, here without CUDA
-graphs), in stage 1 and stage 2 (terrain, elevation map, relaxation).
+graphs), in stage 1 and stage 2 (terrain, elevation map, relaxation). The compiled step
+inside the env's CUDA graphs is checked by ``tests/test_envs_gpu.py``.
 """
 
 from __future__ import annotations
@@ -17,7 +18,6 @@ from pgmt import robot
 from pgmt.envs import EnvConfig, RandomizationConfig, TrackingEnv
 from pgmt.envs.config import TerminationConfig
 from pgmt.envs.recovery import RecoveryPool
-from pgmt.motion.library import MotionLibrary
 from pgmt.sim import default_state
 
 N = 6
@@ -94,49 +94,3 @@ def test_compiled_step_matches_eager(world, stage, sync_free):
     eager2, compiled2 = _rollout(c, actions), _rollout(d, actions)
     assert not torch.equal(eager2["next", "reward"], eager["next", "reward"])
     _assert_agree(eager2, compiled2)
-
-
-@pytest.mark.gpu
-@pytest.mark.slow
-@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
-def test_cuda_compiled_graph_step_equals_the_eager_step():
-    """CUDA, mjwarp: the compiled step captured in the env's CUDA graphs against the eager,
-    uncompiled, ungraphed step, every episode fixed by a spec. mujoco-warp's contact solver is
-    not bitwise reproducible, so a second eager run sets the noise level (as in
-    ``tests/test_envs_gpu.py``); the compiled run may not drift further."""
-    dev = torch.device("cuda")
-    n = 64
-    lib = MotionLibrary.from_config(device="cuda")
-    gen = torch.Generator(device="cuda").manual_seed(3)
-    actions = 0.5 * torch.randn(40, n, robot.NUM_JOINTS, device=dev, generator=gen)
-    ids = torch.arange(n, device=dev)
-    rollouts, envs = [], []
-    for fast in (False, False, True):
-        cfg = EnvConfig(num_envs=n, backend="mjwarp", device="cuda", cuda_graphs=fast,
-                        compile=fast, terminations=TerminationConfig(horizon_s=0.3))  # fmt: skip
-        env = TrackingEnv(cfg, lib)
-        envs.append(env)
-        env.set_episode_specs(ids, ids % lib.num_clips, 3 * ids % 50, ids)
-        td = env.reset()
-        outs = []
-        for t in range(40):
-            env.set_episode_specs(ids, ids % lib.num_clips, (3 * ids + t + 1) % 50,
-                                  1000 * (t + 1) + ids)  # fmt: skip
-            td["action"] = actions[t]
-            out, td = env.step_and_maybe_reset(td)
-            outs.append(out)
-        rollouts.append(torch.stack(outs))
-    eager, eager2, fast = rollouts
-    assert envs[2]._graphs is not None and envs[2]._compiled is not None
-    assert eager["next", "done"].sum() >= n
-
-    def gap(a, b, key) -> float:
-        x, y = a["next", *key], b["next", *key]
-        both = torch.isfinite(x) & torch.isfinite(y)
-        return float((x - y)[both].abs().max())
-
-    for key in (("reward",), ("obs", "proprio"), ("obs", "privileged"), ("obs", "reference")):
-        noise = gap(eager2, eager, key)
-        assert gap(fast, eager, key) <= 2 * noise + 1e-4, (key, gap(fast, eager, key), noise)
-    if torch.equal(eager2["next", "done"], eager["next", "done"]):
-        assert torch.equal(fast["next", "done"], eager["next", "done"])

@@ -66,9 +66,11 @@ def _specs(env: TrackingEnv, ids: torch.Tensor, round_: int) -> None:
     env.set_episode_specs(ids, clips, (3 * ids + round_) % 50, 1000 * round_ + ids)
 
 
-def test_cuda_graph_step_equals_the_eager_step():
-    """Every episode fixed by a spec (no generator draw matters): the graph-replayed step gives
-    the eager step's rollout, resets included, as closely as two eager runs agree.
+@pytest.mark.parametrize("compiled", [False, True])
+def test_cuda_graph_step_equals_the_eager_step(compiled):
+    """Every episode fixed by a spec (no generator draw matters): the graph-replayed step
+    (with ``compiled``: its rewards and observations compiled by ``env.compile``) gives the
+    eager step's rollout, resets included, as closely as two eager runs agree.
 
     mujoco-warp's contact solver is not bitwise reproducible (atomic accumulation), so falling
     robots under random actions drift apart between any two runs; the graph run may not drift
@@ -83,6 +85,7 @@ def test_cuda_graph_step_equals_the_eager_step():
     rollouts, envs = [], []
     for graphs in (False, False, True):
         cfg = EnvConfig(num_envs=n, backend="mjwarp", device="cuda", cuda_graphs=graphs,
+                        compile=graphs and compiled,
                         terminations=TerminationConfig(horizon_s=0.3))  # fmt: skip
         env = TrackingEnv(cfg, lib)
         envs.append(env)
@@ -97,6 +100,7 @@ def test_cuda_graph_step_equals_the_eager_step():
         rollouts.append(torch.stack(outs))
     eager, eager2, graphed = rollouts
     assert envs[2]._graphs is not None and envs[0]._graphs is None
+    assert (envs[2]._compiled is not None) == compiled
     assert eager["next", "done"].sum() >= n
 
     def gap(a, b, key) -> float:
@@ -108,3 +112,5 @@ def test_cuda_graph_step_equals_the_eager_step():
     for key in (("reward",), ("obs", "proprio"), ("obs", "privileged"), ("obs", "reference")):
         noise = gap(eager2, eager, key)
         assert gap(graphed, eager, key) <= 2 * noise + 1e-4, (key, gap(graphed, eager, key), noise)
+    if torch.equal(eager2["next", "done"], eager["next", "done"]):  # physics agreed on the ends
+        assert torch.equal(graphed["next", "done"], eager["next", "done"])

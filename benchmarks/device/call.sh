@@ -19,8 +19,7 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | 
 # .devkit/warp-cache.tgz)
 [ -f .devkit/warp-cache.tgz ] && tar xzf .devkit/warp-cache.tgz -C .devkit
 if [ -n "${TESTS:-}" ]; then
-  [ "$TESTS" = all ] && TESTS="tests/test_sim_gpu.py tests/test_envs_gpu.py tests/test_rl_gpu.py
-    tests/test_envs_compile.py"
+  [ "$TESTS" = all ] && TESTS="tests/test_sim_gpu.py tests/test_envs_gpu.py tests/test_rl_gpu.py"
   timeout 300 python -m pytest -q -m gpu -p no:cacheprovider $TESTS 2>&1 | tail -60 \
     > "$OUT/gpu_tests.log"
   tail -3 "$OUT/gpu_tests.log"

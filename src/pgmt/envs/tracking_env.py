@@ -433,29 +433,20 @@ class TrackingEnv(EnvBase):
         if self.sync_free:
             return self._step_sync_free(action)
         self.sim.step(self._pre_physics(action))
-        if self.cfg.compile:
-            return self._step_compiled(action)
-        reward, terminated, truncated, done, state = self._post_physics(action)
-        sel = None
-        if bool(done.any()):
-            self._record_finished(done, terminated, truncated)
-            sel = self._reset_envs(done)
-            state = self._read_state()
-        out = self._observe(state, reset_sel=sel)
-        for key, value in (("reward", reward), ("done", done.unsqueeze(-1)),
-                           ("terminated", terminated.unsqueeze(-1)),
-                           ("truncated", truncated.unsqueeze(-1))):  # fmt: skip
-            out._set_str(key, value, validated=True, inplace=False)  # shapes of the specs
-        return out
-
-    def _step_compiled(self, action: Tensor) -> TensorDictBase:
-        """`_step` after the physics with ``cfg.compile``: rewards, terminations and
-        observations run compiled; resets (host reads, simulator writes) stay eager."""
-        reward, terminated, truncated, done = self._post_outputs(action)
-        if bool(done.any()):
-            self._record_finished(done, terminated, truncated)
-            self._reset_envs(done)
-        out = self._wrap_obs(self._observe_outputs(done))
+        if self.cfg.compile:  # rewards and observations compiled, resets eager
+            reward, terminated, truncated, done = self._post_outputs(action)
+            if bool(done.any()):
+                self._record_finished(done, terminated, truncated)
+                self._reset_envs(done)
+            out = self._wrap_obs(self._observe_outputs(done))
+        else:
+            reward, terminated, truncated, done, state = self._post_physics(action)
+            sel = None
+            if bool(done.any()):
+                self._record_finished(done, terminated, truncated)
+                sel = self._reset_envs(done)
+                state = self._read_state()
+            out = self._observe(state, reset_sel=sel)
         for key, value in (("reward", reward), ("done", done.unsqueeze(-1)),
                            ("terminated", terminated.unsqueeze(-1)),
                            ("truncated", truncated.unsqueeze(-1))):  # fmt: skip

@@ -229,6 +229,7 @@ class PPOUpdate:
         size = index.numel()
         means = torch.zeros(len(names) + 1, device=flat.device)
         mean_ratio = torch.zeros((), device=flat.device)
+        zero = torch.zeros((), device=flat.device)  # for metrics the loss does not report
         for chunk in index.tensor_split(self.cfg.micro_batches):
             share = chunk.numel() / size
             out = self.loss(self.input_transform(flat[chunk]))
@@ -236,7 +237,6 @@ class PPOUpdate:
             if "loss_entropy" in out.keys():
                 total = total + out["loss_entropy"]
             (total * share).backward()
-            zero = torch.zeros((), device=flat.device)
             kl = out["mean_ratio"] - 1.0 + out["kl_approx"]
             values = [out.get(k, zero).detach() for k in names] + [kl.detach()]
             means += share * torch.stack(values)
