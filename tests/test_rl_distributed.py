@@ -1,5 +1,6 @@
 """Data-parallel PPO on two CPU processes (gloo, launched like torchrun)."""
 
+import json
 import os
 import subprocess
 import sys
@@ -39,5 +40,11 @@ def test_two_ranks_stay_identical_after_updates(tmp_path):
     state = load_checkpoint(checkpoint_path(tmp_path / "run", 2))
     assert state["world_size"] == 2 and len(state["ranks"]) == 2
     assert not torch.equal(state["ranks"][0]["env"]["pos"], state["ranks"][1]["env"]["pos"])
-    records = (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()
+    records = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").open()]
     assert len(records) == 2
+    # every iteration logs the ranks' largest parameter difference: none
+    assert [r["dist/param_spread"] for r in records] == [0.0, 0.0]
+    assert r0["spread_equal"] == r1["spread_equal"] == 0.0
+    first = next(iter(r0["params"].values())).view(-1)[0]
+    expected = float((first + 0.25) - first)  # 0.25 up to float32 rounding
+    assert r0["spread_perturbed"] == r1["spread_perturbed"] == pytest.approx(expected, abs=1e-12)

@@ -141,6 +141,7 @@ def test_torchrun_two_cpu_ranks_train_one_iteration(tmp_path):
     assert seeds["world_size"] == 2 and seeds["rank_seeds"] == [0, 1]
     record = json.loads((tmp_path / "metrics.jsonl").read_text().splitlines()[-1])
     assert record["env_steps"] == 2 * 4 * 4  # both ranks' envs (4 envs x 4 steps each)
+    assert record["dist/param_spread"] == 0.0  # the ranks' parameters stayed identical
 
 
 @pytest.mark.slow

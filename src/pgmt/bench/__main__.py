@@ -15,6 +15,8 @@ SUBCOMMANDS: dict[str, str] = {
     "env": "TrackingEnv env-steps/s (observations and rewards) against the raw simulator",
     "scale": "one table over scenes and world counts: raw physics, TrackingEnv and PPO "
     "env-steps/s, s/iteration and GPU memory, with the targets",
+    "scaling": "data-parallel scaling from training runs on 1 and G GPUs: env-steps/s per "
+    "GPU, efficiency, s/iteration, peak memory per GPU, parameter spread across ranks",
 }
 
 

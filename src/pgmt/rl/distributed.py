@@ -95,6 +95,21 @@ def all_reduce_gradients(params: Iterable[torch.nn.Parameter]) -> None:
         offset += n
 
 
+def rank_spread(tensors: Iterable[torch.Tensor]) -> float:
+    """Largest difference between ranks of any element of ``tensors``, compared in float64.
+
+    0.0 when every rank holds the same values (and when not distributed). Collective: every
+    rank passes tensors of the same shapes in the same order.
+    """
+    if not is_distributed():
+        return 0.0
+    flat = torch.cat([t.detach().reshape(-1).to(torch.float64) for t in tensors])
+    high, low = flat.clone(), flat.clone()
+    dist.all_reduce(high, op=dist.ReduceOp.MAX)
+    dist.all_reduce(low, op=dist.ReduceOp.MIN)
+    return float((high - low).max()) if flat.numel() else 0.0
+
+
 def broadcast_module(module: torch.nn.Module, src: int = 0) -> None:
     """Copy parameters and buffers of ``module`` from rank ``src`` to every rank."""
     if not is_distributed():

@@ -13,6 +13,7 @@ a probabilistic actor that stores its action log-prob; a critic writing ``"state
 
 from __future__ import annotations
 
+import logging
 import signal
 import threading
 import time
@@ -37,11 +38,19 @@ from pgmt.rl.checkpoint import (
     set_rng_state,
 )
 from pgmt.rl.config import PPOConfig, TrainerConfig
-from pgmt.rl.distributed import all_reduce_mean, broadcast_module, get_dist_info, is_distributed
+from pgmt.rl.distributed import (
+    all_reduce_mean,
+    broadcast_module,
+    get_dist_info,
+    is_distributed,
+    rank_spread,
+)
 from pgmt.rl.episodes import EpisodeTracker
 from pgmt.rl.logger import MetricsLogger
 from pgmt.rl.normalizer import NormalizedModule, ObservationNormalizer
 from pgmt.rl.ppo import VALUE_KEY, PPOUpdate
+
+log = logging.getLogger(__name__)
 
 CHECKPOINT_DIR = "checkpoints"
 
@@ -382,6 +391,9 @@ class Trainer:
         peak = 0.0
         if self.device.type == "cuda":
             peak = torch.cuda.max_memory_allocated(self.device) / 2**30
+        if is_distributed():
+            metrics.update(self._rank_checks(peak))
+            peak = metrics.pop("perf/peak_gpu_mem_gib")
         metrics.update(
             {
                 "iteration": self.iteration,
@@ -395,6 +407,21 @@ class Trainer:
             }
         )
         return metrics
+
+    def _rank_checks(self, peak_gib: float) -> dict[str, float]:
+        """Data-parallel health: the largest difference between ranks of any parameter, buffer
+        or normaliser statistic (0 when they stayed identical), and the peak GPU memory of the
+        fullest rank. Collective."""
+        replicated = [*self.model.parameters(), *self.model.buffers()]
+        if self.normalizer is not None:
+            replicated += list(self.normalizer.buffers())
+        spread = rank_spread(replicated)
+        if spread != 0.0:
+            log.warning("iteration %d: parameters differ between ranks by up to %.3g (they "
+                        "should stay identical)", self.iteration, spread)  # fmt: skip
+        peak = torch.tensor([peak_gib], device=self.device)
+        dist.all_reduce(peak, op=dist.ReduceOp.MAX)
+        return {"dist/param_spread": spread, "perf/peak_gpu_mem_gib": float(peak.item())}
 
     def _install_signal_handlers(self) -> dict:
         if threading.current_thread() is not threading.main_thread():
