@@ -392,8 +392,7 @@ class Trainer:
         if self.device.type == "cuda":
             peak = torch.cuda.max_memory_allocated(self.device) / 2**30
         if is_distributed():
-            metrics.update(self._rank_checks(peak))
-            peak = metrics.pop("perf/peak_gpu_mem_gib")
+            metrics["dist/param_spread"], peak = self._rank_checks(peak)
         metrics.update(
             {
                 "iteration": self.iteration,
@@ -408,10 +407,10 @@ class Trainer:
         )
         return metrics
 
-    def _rank_checks(self, peak_gib: float) -> dict[str, float]:
-        """Data-parallel health: the largest difference between ranks of any parameter, buffer
-        or normaliser statistic (0 when they stayed identical), and the peak GPU memory of the
-        fullest rank. Collective."""
+    def _rank_checks(self, peak_gib: float) -> tuple[float, float]:
+        """Data-parallel health: ``(spread, peak)``, the largest difference between ranks of
+        any parameter, buffer or normaliser statistic (0 while they stay identical) and the
+        peak GPU memory (GiB) of the fullest rank. Collective."""
         replicated = [*self.model.parameters(), *self.model.buffers()]
         if self.normalizer is not None:
             replicated += list(self.normalizer.buffers())
@@ -421,7 +420,7 @@ class Trainer:
                         "should stay identical)", self.iteration, spread)  # fmt: skip
         peak = torch.tensor([peak_gib], device=self.device)
         dist.all_reduce(peak, op=dist.ReduceOp.MAX)
-        return {"dist/param_spread": spread, "perf/peak_gpu_mem_gib": float(peak.item())}
+        return spread, float(peak.item())
 
     def _install_signal_handlers(self) -> dict:
         if threading.current_thread() is not threading.main_thread():
