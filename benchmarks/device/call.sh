@@ -3,7 +3,8 @@
 # Usage (on the device, from the repository root, after the kit's second half installed):
 #   TESTS=all BENCH="env" TRAIN_S=240 bash benchmarks/device/call.sh
 # TESTS: gpu-marked tests (`all`, or test files; beside the training when TRAIN_S is set).
-# BENCH: benchmarks (env, env-eager, env-compile, scale-flat, scale-terrain); SCALE_ARGS: extra `bench scale` options (e.g. "--worlds 8192").
+# BENCH: benchmarks (env, env-eager, env-compile, scale-flat, scale-terrain); SCALE_ARGS:
+# extra `bench scale` options (e.g. "--worlds 8192").
 # TRAIN_S > 0 trains for that many seconds, resuming RUN when it holds a checkpoint; STAGE and
 # EXTRA pass a stage and extra Hydra overrides; LAUNCH is the launcher (default `python`, e.g.
 # "python -m torch.distributed.run --standalone --nproc_per_node=1"); END: see the training below.
@@ -35,7 +36,8 @@ done
 # the tests run beside the training when there is one (the card has room for both; the time
 # they spend compiling is then not lost to the run), after the benchmarks so no timing shares it
 if [ -n "${TESTS:-}" ]; then
-  [ "$TESTS" = all ] && TESTS="tests/test_sim_gpu.py tests/test_envs_gpu.py tests/test_rl_gpu.py"
+  [ "$TESTS" = all ] && TESTS="tests/test_sim_gpu.py tests/test_envs_gpu.py tests/test_rl_gpu.py
+    tests/test_bench_env.py"
   tlimit=400; [ -n "${END:-}" ] && tlimit=$(( END - $(date +%s) - 40 ))
   timeout $tlimit python -m pytest -q -m gpu -p no:cacheprovider $TESTS > "$OUT/gpu_tests.log" 2>&1 &
   tests_pid=$!

@@ -102,6 +102,39 @@ def build_env_and_raw(
     return env, raw
 
 
+class PhysicsTimer:
+    """Stands in for ``sim.step`` and times it: process CPU time on the CPU; on CUDA, CUDA
+    events around each call, read at the block's end, so the env step keeps running ahead of
+    the device (a host sync around each physics step would add the host's own time to the env's,
+    which training, free of syncs, overlaps with the device's work)."""
+
+    def __init__(self, sim_step, cuda: bool) -> None:
+        self._step, self._cuda = sim_step, cuda
+        self._cpu_s = 0.0
+        self._events: list[tuple[torch.cuda.Event, torch.cuda.Event]] = []
+
+    def __call__(self, targets: torch.Tensor) -> None:
+        if not self._cuda:
+            c0 = time.process_time()
+            self._step(targets)
+            self._cpu_s += time.process_time() - c0
+            return
+        start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
+        start.record()
+        self._step(targets)
+        end.record()
+        self._events.append((start, end))
+
+    def start_block(self) -> None:
+        self._cpu_s, self._events = 0.0, []
+
+    def block_s(self) -> float:
+        """Physics seconds since `start_block` (CUDA: call after synchronising)."""
+        if not self._cuda:
+            return self._cpu_s
+        return sum(start.elapsed_time(end) for start, end in self._events) / 1e3
+
+
 def time_env_and_raw(
     env, raw, *, steps: int, repeats: int, warmup: int, gain_scale: float
 ) -> dict[str, object]:
@@ -111,7 +144,8 @@ def time_env_and_raw(
     ``steps`` control steps after ``warmup`` untimed ones, each side's fastest block counts.
     Times in seconds per block: ``env_s``/``raw_s`` (CUDA: synchronised wall time; CPU:
     process CPU time), ``env_wall_s``/``raw_wall_s`` (wall time), ``env_physics_s`` (the
-    env's own ``sim.step`` time in its fastest block); ``episodes_finished`` in the timed blocks.
+    env's own ``sim.step`` time in its fastest block, `PhysicsTimer`: no host sync inside a
+    block); ``episodes_finished`` in the timed blocks.
     """
     from pgmt.bench.sim import READOUTS
 
@@ -124,32 +158,23 @@ def time_env_and_raw(
     raw.reset(ids, env.sim.qpos.clone(), env.sim.qvel.clone())
     # the env's own physics time, to separate its overhead from physics that got dearer (fallen
     # robots have more contacts than the raw side's standing ones)
-    physics = {"cpu": 0.0}
-    sim_step = env.sim.step
-
     cuda = env.device.type == "cuda"
     clock = time.perf_counter if cuda else time.process_time  # GPU: synchronised wall time
-
-    def timed_step(targets: torch.Tensor) -> None:
-        _sync(env.device)
-        c0 = clock()
-        sim_step(targets)
-        _sync(env.device)
-        physics["cpu"] += clock() - c0
+    physics = PhysicsTimer(env.sim.step, cuda)
 
     action = torch.zeros(n, 29, device=env.device)
     targets = env._default_q.expand(n, -1).contiguous()
 
     def env_block(steps: int) -> tuple[float, float, float]:
         nonlocal td
-        physics["cpu"] = 0.0
+        physics.start_block()
         _sync(env.device)
         t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(steps):
             td["action"] = action
             _, td = env.step_and_maybe_reset(td)
         _sync(env.device)
-        return time.perf_counter() - t0, time.process_time() - c0, physics["cpu"]
+        return time.perf_counter() - t0, time.process_time() - c0, physics.block_s()
 
     def raw_block(steps: int) -> tuple[float, float]:
         _sync(raw.device)
@@ -175,7 +200,7 @@ def time_env_and_raw(
             total += clock() - r0
         return total
 
-    env.sim.step = timed_step
+    env.sim.step = physics
     try:
         env_block(warmup)
         raw_block(warmup)
