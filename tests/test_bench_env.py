@@ -43,3 +43,58 @@ def test_the_env_blocks_time_physics_without_syncing_on_cuda(monkeypatch):
     t = _timed_steps_without_syncs("cuda", "mjwarp", monkeypatch)
     # CUDA events time the physics: within the block's synchronised wall time
     assert 0 < t["env_physics_s"] < t["env_s"]
+
+
+def test_profile_counts_the_ops_of_each_step(tmp_path):
+    import json
+
+    from pgmt.bench.profile import format_profile, profile_steps
+
+    x = torch.zeros(1000)
+
+    def step():
+        x.add_(1.0)
+        x.mul_(0.5)
+        x.mul_(2.0)
+
+    trace = tmp_path / "trace.json"
+    summary = profile_steps(step, 4, torch.device("cpu"), trace=trace)
+    calls = {name: n for name, n, _ in summary["top"]}
+    assert calls["aten::add_"] == 1.0 and calls["aten::mul_"] == 2.0
+    assert summary["wall_ms_per_step"] > 0 and "device_busy_fraction" not in summary
+    assert x[0] == 5.0  # the untimed first call and the four profiled ones all ran
+    assert json.loads(trace.read_text())["traceEvents"]
+    assert "| `aten::mul_` | 2.0 |" in format_profile(summary)
+
+
+def test_env_bench_profile_option(capsys):
+    import argparse
+    import json
+
+    parser = argparse.ArgumentParser()
+    bench_env.add_arguments(parser)
+    args = parser.parse_args(["--worlds", "2", "--steps", "2", "--repeats", "1", "--warmup", "1",
+                              "--profile", "2", "--json"])  # fmt: skip
+    capsys.readouterr()
+    assert bench_env.run(args) == 0
+    profiled = json.loads(capsys.readouterr().out)["profile"]
+    assert profiled["steps"] == 2 and any(name.startswith("aten::") for name, *_ in profiled["top"])
+    with pytest.raises(SystemExit, match="--trace needs --profile"):
+        bench_env.run(parser.parse_args(["--trace", "t.json"]))
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_profile_sees_the_kernels_on_cuda():
+    from pgmt.bench.profile import profile_steps
+
+    x = torch.zeros(1 << 20, device="cuda")
+
+    def step():
+        for _ in range(3):
+            x.mul_(1.0001)
+
+    summary = profile_steps(step, 5, torch.device("cuda"))
+    assert summary["kernels_per_step"] >= 3.0
+    assert 0 < summary["device_busy_ms_per_step"] <= summary["wall_ms_per_step"] * 1.05
+    assert 0 < summary["device_busy_fraction"] <= 1.05

@@ -3,8 +3,8 @@
 # Usage (on the device, from the repository root, after the kit's second half installed):
 #   TESTS=all BENCH="env" TRAIN_S=240 bash benchmarks/device/call.sh
 # TESTS: gpu-marked tests (`all`, or test files; beside the training when TRAIN_S is set).
-# BENCH: benchmarks (env, env-eager, env-compile, scale-flat, scale-terrain); SCALE_ARGS:
-# extra `bench scale` options (e.g. "--worlds 8192").
+# BENCH: benchmarks (env, env-eager, env-compile, env-profile, scale-flat, scale-terrain);
+# SCALE_ARGS: extra `bench scale` options (e.g. "--worlds 8192").
 # TRAIN_S > 0 trains for that many seconds, resuming RUN when it holds a checkpoint; STAGE and
 # EXTRA pass a stage and extra Hydra overrides; LAUNCH is the launcher (default `python`, e.g.
 # "python -m torch.distributed.run --standalone --nproc_per_node=1"); END: see the training below.
@@ -29,6 +29,11 @@ for b in ${BENCH:-}; do
            timeout 200 python -m pgmt.bench env --device cuda --backend mjwarp --worlds $n \
              --steps 50 --repeats 3 --json $flag
          done > "$OUT/bench_$b.jsonl" 2>&1; grep '^{' "$OUT/bench_$b.jsonl" | cut -c1-600 ;;
+    env-profile) n=${BENCH_WORLDS:-8192}; n=${n##* }  # the largest N only
+         timeout 200 python -m pgmt.bench env --device cuda --backend mjwarp \
+           --worlds $n --steps 50 --repeats 3 --profile 20 \
+           --trace "$OUT/env_trace.json" > "$OUT/bench_env-profile.txt" 2>&1
+         gzip "$OUT/env_trace.json"; tail -25 "$OUT/bench_env-profile.txt" ;;
     scale-*) timeout 400 python -m pgmt.bench scale --scenes "${b#scale-}" ${SCALE_ARGS:-} \
                --out "$OUT/bench_${b}.md" > "$OUT/bench_${b}.log" 2>&1; tail -30 "$OUT/bench_${b}.log" ;;
   esac

@@ -11,6 +11,8 @@ process CPU time (robust to other load on a shared machine); ``wall_ratio`` from
 more than the raw side's: fallen robots make more contacts); ``wrapped_ratio`` = env time / (the
 env's own ``sim.step`` time + the raw side's read-out time): the env against the raw physics of
 its own worlds' states.
+``--profile STEPS`` adds `pgmt.bench.profile`'s summary of that many env steps (on CUDA: device
+busy time against wall time, and the kernels that take it).
 By default both sides run single-threaded (``--nthread 1``, one torch thread), so CPU time and
 wall time measure the same work; ``--nthread 0`` uses every core for the physics.
 """
@@ -45,6 +47,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "(5-9 s clips: an auto-reset every few seconds per env)")  # fmt: skip
     parser.add_argument("--nthread", type=int, default=1, help="mujoco threads (0: all cores)")
     parser.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads")
+    parser.add_argument("--profile", type=int, default=0, metavar="STEPS",
+                        help="also profile this many env steps (pgmt.bench.profile: CUDA "
+                        "kernel time against wall time, or CPU ops)")  # fmt: skip
+    parser.add_argument("--trace", help="with --profile: write a Chrome trace to this file")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -252,6 +258,9 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
                          gain_scale=args.gain_scale)  # fmt: skip
     te, tr, we, wr = t["env_s"], t["raw_s"], t["env_wall_s"], t["raw_wall_s"]
     own_physics = t["env_physics_s"]
+    profiled = {}
+    if args.profile:
+        profiled["profile"] = profile_env(env, args.profile, args.trace)
     return {
         "benchmark": "env",
         "backend": args.backend,
@@ -281,20 +290,45 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
         "machine": machine_name(args.device),
         "torch_threads": torch.get_num_threads(),
         "timing": t["timing"],
+        **profiled,
     }
+
+
+def profile_env(env, steps: int, trace: str | None = None) -> dict[str, object]:
+    """`pgmt.bench.profile.profile_steps` over ``steps`` env steps (zero actions, after a
+    reset of every env)."""
+    from pgmt.bench.profile import profile_steps
+
+    carry = {"td": env.reset()}
+    action = torch.zeros(env.batch_size[0], 29, device=env.device)
+
+    def step() -> None:
+        carry["td"]["action"] = action
+        _, carry["td"] = env.step_and_maybe_reset(carry["td"])
+
+    return profile_steps(step, steps, env.device, trace=trace)
 
 
 def run(args: argparse.Namespace) -> int:
     if args.worlds < 1 or args.steps < 1 or args.repeats < 1 or args.warmup < 0:
         raise SystemExit("--worlds, --steps, --repeats must be >= 1 and --warmup >= 0")
+    if args.profile < 0:
+        raise SystemExit(f"--profile={args.profile} must be >= 0 (0: no profile)")
+    if args.trace and not args.profile:
+        raise SystemExit("--trace needs --profile STEPS")
     result = measure(args)
     if args.json:
         print(json.dumps(result))
     else:
+        from pgmt.bench.profile import format_profile
+
+        profiled = result.pop("profile", None)
         width = max(len(k) for k in result)
         for k, v in result.items():
             text = f"{v:,.3f}" if isinstance(v, float) else str(v)
             print(f"{k:<{width}}  {text}")
+        if profiled is not None:
+            print("\nprofile of the env step\n" + format_profile(profiled), end="")
     return 0
 
 
