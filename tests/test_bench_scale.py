@@ -153,3 +153,18 @@ def test_plan_and_arguments():
     assert scale.is_oom(torch.cuda.OutOfMemoryError("x"))
     assert scale.is_oom(RuntimeError("Failed to allocate 1024 bytes on device 'cuda:0'"))
     assert not scale.is_oom(RuntimeError("shape mismatch"))
+
+
+@pytest.mark.slow
+def test_profile_ppo_adds_a_profile_of_one_iteration(capsys):
+    argv = ["--device", "cpu", "--backend", "mujoco", "--worlds", "4", "--scenes", "flat",
+            "--steps", "3", "--ppo-iters", "1", "--profile-ppo", "--json"]  # fmt: skip
+    assert main(["scale", *argv]) == 0
+    text = capsys.readouterr().out
+    assert "Profile of one PPO iteration (flat, 4 envs):" in text
+    row = json.loads(text[text.index("\n{") + 1 :].splitlines()[0])
+    profiled = row["ppo_profile"]
+    assert profiled["steps"] == 1 and profiled["wall_ms_per_step"] > 0
+    # the policy's layers, forward and backward, and Adam run in it
+    names = [name for name, *_ in profiled["top"]]
+    assert len(names) == 12 and {"aten::addmm", "aten::mm"} <= set(names)

@@ -156,6 +156,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="PPO: trainer.compile_model (torch.compile the policy's parts)")  # fmt: skip
     parser.add_argument("--micro-batches", type=int, default=1,
                         help="PPO: ppo.micro_batches (chunks per minibatch; less memory)")  # fmt: skip
+    parser.add_argument("--profile-ppo", action="store_true",
+                        help="PPO: also profile one more iteration (pgmt.bench.profile: "
+                        "kernel time against wall time, the top kernels)")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="also print the rows as JSON lines")
     parser.add_argument("--out", type=Path, default=None, help="append the markdown to FILE")
 
@@ -356,6 +359,10 @@ def measure_ppo(ctx: Context, scene: str, n: int) -> dict[str, Any]:
             warp = warp_pool_used_gib(dev)
             out["warp_pool_gib"] = "n/a" if warp is None else warp
             out["device_used_gib"] = device_used_gib(dev)
+        if a.profile_ppo:  # after the timing and memory figures, which it would disturb
+            from pgmt.bench.profile import profile_steps
+
+            out["ppo_profile"] = profile_steps(trainer.iterate, 1, dev)
         return out
     finally:
         trainer.close()
@@ -585,7 +592,14 @@ def format_report(
         "whole card (CUDA context, torch cache, warp pool, other processes).",
         "",
     ]
-    return "\n".join(header) + "\n" + format_table(rows) + "\n\n" + targets_block(rows) + "\n"
+    report = "\n".join(header) + "\n" + format_table(rows) + "\n\n" + targets_block(rows) + "\n"
+    for row in rows:
+        if isinstance(row.get("ppo_profile"), dict):
+            from pgmt.bench.profile import format_profile
+
+            report += (f"\nProfile of one PPO iteration ({row['scene']}, {row['worlds']} envs):"
+                       f"\n\n{format_profile(row['ppo_profile'])}")  # fmt: skip
+    return report
 
 
 def run(args: argparse.Namespace) -> int:
