@@ -79,3 +79,58 @@ def test_load_matching_keeps_shared_keys_and_starts_new_ones_fresh():
     assert sorted(loaded) == ["obs__a__count", "obs__a__mean", "obs__a__var"]
     torch.testing.assert_close(new.obs__a__mean, old.obs__a__mean)
     assert new.count(("obs", "a")) == 8 and new.count(("obs", "c")) == 0
+
+
+def test_normalize_follows_every_change_of_the_statistics():
+    """The per-dtype mean and scale are kept between calls, never past a change: an update, a
+    state-dict load, a move. Each result equals the formula on the current statistics."""
+
+    def formula(norm, x):
+        mean, var = norm.obs__a__mean, norm.obs__a__var
+        return (x - mean.to(x.dtype)) / (var.sqrt().to(x.dtype) + norm.eps)
+
+    g = torch.Generator().manual_seed(1)
+    norm = ObservationNormalizer({("obs", "a"): (3,)})
+    x = torch.randn(2, 4, 3, generator=g)
+    td = TensorDict({"obs": {"a": x}}, batch_size=[2, 4])
+
+    def check():
+        assert torch.equal(norm.normalize(td)["obs", "a"], formula(norm, x))
+
+    check()  # fresh: mean 0, var 1
+    norm.update(TensorDict({"obs": {"a": torch.randn(16, 3, generator=g) * 3 + 1}}, [16]))
+    check()
+    other = ObservationNormalizer({("obs", "a"): (3,)})
+    other.update(TensorDict({"obs": {"a": torch.randn(16, 3, generator=g) - 4}}, [16]))
+    norm.load_state_dict(other.state_dict())
+    check()
+    norm.load_matching(ObservationNormalizer({("obs", "a"): (3,)}).state_dict())
+    check()  # back to mean 0, var 1
+    norm.update(TensorDict({"obs": {"a": torch.randn(16, 3, generator=g) * 1.3 + 7}}, [16]))
+    check()
+    norm.half()  # a move (here of dtype, which also rounds the statistics): new buffers
+    check()
+    td64 = TensorDict({"obs": {"a": x.double()}}, batch_size=[2, 4])  # one entry per dtype
+    assert torch.equal(norm.normalize(td64)["obs", "a"], formula(norm, x.double()))
+    check()
+
+
+def test_normalize_converts_the_statistics_once():
+    from torch.utils._python_dispatch import TorchDispatchMode
+
+    class Ops(TorchDispatchMode):
+        def __init__(self):
+            super().__init__()
+            self.names = []
+
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+            self.names.append(str(func.overloadpacket))
+            return func(*args, **(kwargs or {}))
+
+    norm = ObservationNormalizer({("obs", "a"): (3,), ("obs", "b"): (2, 2)})
+    td = _td(torch.randn(4, 5, 3), torch.randn(4, 5, 2, 2))
+    norm.normalize(td)
+    with Ops() as ops:
+        norm.normalize(td)
+    # a subtraction and a division per key; no casts, no square roots
+    assert sorted(ops.names) == ["aten.div", "aten.div", "aten.sub", "aten.sub"]

@@ -47,6 +47,7 @@ class ObservationNormalizer(nn.Module):
             self.register_buffer(f"{name}__mean", torch.zeros(tuple(shape), dtype=torch.float64))
             self.register_buffer(f"{name}__var", torch.ones(tuple(shape), dtype=torch.float64))
             self.register_buffer(f"{name}__count", torch.zeros((), dtype=torch.float64))
+        self._scaled: dict = {}  # (key, dtype) -> (mean, std + eps) in dtype; see `_shift_scale`
 
     def _stats(self, key: NestedKey) -> tuple[torch.Tensor, torch.Tensor]:
         name = self._names[key]
@@ -67,13 +68,31 @@ class ObservationNormalizer(nn.Module):
         self.load_state_dict({**own, **{k: state[k] for k in loaded}})
         return loaded
 
+    def _shift_scale(self, key: NestedKey, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(mean, std + eps)`` of ``key`` in ``dtype``, kept until the statistics change
+        (`update`, a state-dict load, a move): the collector normalises every step."""
+        cached = self._scaled.get((key, dtype))
+        if cached is None:
+            mean, var = self._stats(key)
+            cached = (mean.to(dtype), var.sqrt().to(dtype) + self.eps)
+            self._scaled[(key, dtype)] = cached
+        return cached
+
+    def _load_from_state_dict(self, *args, **kwargs) -> None:
+        self._scaled.clear()
+        super()._load_from_state_dict(*args, **kwargs)
+
+    def _apply(self, fn, recurse: bool = True):
+        self._scaled.clear()
+        return super()._apply(fn, recurse)
+
     def normalize(self, td: TensorDictBase) -> TensorDictBase:
         """A shallow copy of ``td`` with the selected keys normalised (input left untouched)."""
         out = td.copy()
         for key in self.keys:
             x = td.get(key)
-            mean, var = self._stats(key)
-            out.set(key, (x - mean.to(x.dtype)) / (var.sqrt().to(x.dtype) + self.eps))
+            shift, scale = self._shift_scale(key, x.dtype)
+            out.set(key, (x - shift) / scale)
         return out
 
     @torch.no_grad()
@@ -101,6 +120,7 @@ class ObservationNormalizer(nn.Module):
         n_b = moments[0]
         if n_b == 0:
             return
+        self._scaled.clear()
         offset = 1
         for key in self.keys:
             mean, var = self._stats(key)
