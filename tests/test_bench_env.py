@@ -1,4 +1,4 @@
-"""`pgmt.bench.env`'s timing leaves the env step free of host syncs."""
+"""`pgmt.bench.env`'s timing leaves the env step free of host syncs; `pgmt.bench.profile`."""
 
 import pytest
 import torch
@@ -14,7 +14,12 @@ def _timed_steps_without_syncs(device, backend, monkeypatch):
     env, raw = bench_env.build_env_and_raw("pretrain", 8, backend, device, motions)
     syncs = []
     real_sync = bench_env._sync
-    monkeypatch.setattr(bench_env, "_sync", lambda d: (syncs.append(d), real_sync(d))[1])
+
+    def counted_sync(device):
+        syncs.append(device)
+        real_sync(device)
+
+    monkeypatch.setattr(bench_env, "_sync", counted_sync)
     step = env.step_and_maybe_reset
     steps = []
 

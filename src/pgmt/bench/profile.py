@@ -65,8 +65,7 @@ def profile_steps(
             top=[(name, calls / steps, us / 1e3 / steps) for name, (calls, us) in rows],
         )
     else:
-        ops = [e for e in prof.key_averages() if e.key != "ProfilerStep*"]
-        ops.sort(key=lambda e: -e.self_cpu_time_total)
+        ops = sorted(prof.key_averages(), key=lambda e: -e.self_cpu_time_total)
         summary["top"] = [
             (e.key, e.count / steps, e.self_cpu_time_total / 1e3 / steps) for e in ops[:top]
         ]
