@@ -1,45 +1,45 @@
 """Worker for test_rl_distributed: ``torchrun --nproc_per_node=2 rl_ddp_worker.py OUT_DIR``.
 
 Each rank trains the toy task with its own env and seed on gloo, then writes its parameters,
-normaliser, learning rate, env state and `rank_spread` readings to ``OUT_DIR/rank<r>.pt``.
+normaliser, learning rate, env state, `rank_spread` readings and whether `distributed_session`
+destroyed its process group to ``OUT_DIR/rank<r>.pt``.
 """
 
 import sys
 from pathlib import Path
 
 import torch
+import torch.distributed as dist
 
 from pgmt.rl.config import PPOConfig, TrainerConfig
-from pgmt.rl.distributed import init_distributed, rank_spread
+from pgmt.rl.distributed import distributed_session, rank_spread
 from pgmt.rl.toy import ToyReachEnv, make_toy_actor_critic
 from pgmt.rl.trainer import Trainer
 
 
 def main(out_dir: Path) -> None:
     torch.set_num_threads(1)
-    info = init_distributed("gloo")
-    torch.manual_seed(
-        1000 + info.rank
-    )  # different initial weights: the trainer broadcasts rank 0's
-    env = ToyReachEnv(16)
-    actor, critic = make_toy_actor_critic(env, hidden=16)
-    cfg = TrainerConfig(seed=3, steps_per_env=8, save_every=2, wandb=False, progress_bar=False)
-    trainer = Trainer(env, actor, critic, PPOConfig(), cfg, out_dir / "run")
-    trainer.train(2)
-    result = {
-        "params": {k: v.clone() for k, v in trainer.model.state_dict().items()},
-        "normalizer": trainer.normalizer.state_dict(),
-        "lr": trainer.ppo.lr,
-        "env_pos": env.pos.clone(),
-        "world_size": info.world_size,
-    }
-    # the spread check itself: zero now, and it sees a difference put on one rank
-    result["spread_equal"] = rank_spread(trainer.model.parameters())
-    with torch.no_grad():
-        next(trainer.model.parameters()).view(-1)[0] += 0.25 * info.rank
-    result["spread_perturbed"] = rank_spread(trainer.model.parameters())
+    with distributed_session("gloo") as info:
+        torch.manual_seed(1000 + info.rank)  # different weights: the trainer broadcasts rank 0's
+        env = ToyReachEnv(16)
+        actor, critic = make_toy_actor_critic(env, hidden=16)
+        cfg = TrainerConfig(seed=3, steps_per_env=8, save_every=2, wandb=False, progress_bar=False)
+        trainer = Trainer(env, actor, critic, PPOConfig(), cfg, out_dir / "run")
+        trainer.train(2)
+        result = {
+            "params": {k: v.clone() for k, v in trainer.model.state_dict().items()},
+            "normalizer": trainer.normalizer.state_dict(),
+            "lr": trainer.ppo.lr,
+            "env_pos": env.pos.clone(),
+            "world_size": info.world_size,
+        }
+        # the spread check itself: zero now, and it sees a difference put on one rank
+        result["spread_equal"] = rank_spread(trainer.model.parameters())
+        with torch.no_grad():
+            next(trainer.model.parameters()).view(-1)[0] += 0.25 * info.rank
+        result["spread_perturbed"] = rank_spread(trainer.model.parameters())
+    result["group_destroyed"] = not dist.is_initialized()
     torch.save(result, out_dir / f"rank{info.rank}.pt")
-    torch.distributed.destroy_process_group()
 
 
 if __name__ == "__main__":

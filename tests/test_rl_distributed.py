@@ -1,4 +1,5 @@
-"""Data-parallel PPO on two CPU processes (gloo, launched like torchrun)."""
+"""Data-parallel PPO on two CPU processes (gloo, launched like torchrun); the process-group
+session of the entry point."""
 
 import json
 import os
@@ -8,8 +9,10 @@ from pathlib import Path
 
 import pytest
 import torch
+import torch.distributed as dist
 
 from pgmt.rl.checkpoint import load_checkpoint
+from pgmt.rl.distributed import distributed_session
 from pgmt.rl.trainer import checkpoint_path
 
 WORKER = Path(__file__).with_name("rl_ddp_worker.py")
@@ -48,3 +51,54 @@ def test_two_ranks_stay_identical_after_updates(tmp_path):
     first = next(iter(r0["params"].values())).view(-1)[0]
     expected = float((first + 0.25) - first)  # 0.25 up to float32 rounding
     assert r0["spread_perturbed"] == r1["spread_perturbed"] == pytest.approx(expected, abs=1e-12)
+    # the session destroyed its group on both ranks (a gloo group left to exit can abort)
+    assert r0["group_destroyed"] and r1["group_destroyed"]
+
+
+class _FakeGroup:
+    """Stands in for torch.distributed's process-group state (two ranks, this one rank 0)."""
+
+    def __init__(self, initialized: bool = False):
+        self.initialized, self.created, self.destroyed = initialized, 0, 0
+
+    def install(self, monkeypatch, world_size: int = 2):
+        monkeypatch.setenv("WORLD_SIZE", str(world_size))
+        monkeypatch.setenv("LOCAL_RANK", "0")
+        monkeypatch.setattr(dist, "is_initialized", lambda: self.initialized)
+        monkeypatch.setattr(dist, "init_process_group", self._init)
+        monkeypatch.setattr(dist, "destroy_process_group", self._destroy)
+        monkeypatch.setattr(dist, "get_rank", lambda: 0)
+        monkeypatch.setattr(dist, "get_world_size", lambda: world_size)
+        return self
+
+    def _init(self, backend):
+        self.initialized, self.created = True, self.created + 1
+
+    def _destroy(self):
+        self.initialized, self.destroyed = False, self.destroyed + 1
+
+
+def test_session_destroys_the_group_it_created_when_the_block_ends(monkeypatch):
+    group = _FakeGroup().install(monkeypatch)
+    with distributed_session("gloo") as info:
+        assert group.initialized and info.world_size == 2
+    assert (group.created, group.destroyed, group.initialized) == (1, 1, False)
+
+
+def test_session_destroys_its_group_when_the_block_raises(monkeypatch):
+    group = _FakeGroup().install(monkeypatch)
+    with pytest.raises(RuntimeError, match="boom"), distributed_session("gloo"):
+        raise RuntimeError("boom")
+    assert (group.created, group.destroyed) == (1, 1)
+
+
+def test_session_leaves_a_group_it_did_not_create(monkeypatch):
+    group = _FakeGroup(initialized=True).install(monkeypatch)
+    with distributed_session("gloo"):
+        pass
+    assert (group.created, group.destroyed, group.initialized) == (0, 0, True)
+    single = _FakeGroup().install(monkeypatch, world_size=1)  # a plain python launch
+    with distributed_session("gloo") as info:
+        assert info.world_size == 1 and single.created == 0
+        single._init("gloo")  # a group made inside the block is not the session's
+    assert (single.destroyed, single.initialized) == (0, True)

@@ -25,7 +25,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from pgmt.config import to_mapping
-from pgmt.rl.distributed import get_dist_info, init_distributed
+from pgmt.rl.distributed import distributed_session, get_dist_info
 from pgmt.runconfig import RunConfig, default_mapping, parse, parse_saved, pretrain_key
 
 log = logging.getLogger("pgmt.run")
@@ -366,7 +366,11 @@ def run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
     # Tiny observation values (decaying buffers, near-zero velocities) become subnormal floats,
     # which make CPU matmuls and elementwise kernels 10-50x slower; flush them to zero.
     torch.set_flush_denormal(True)
-    init_distributed()  # a process group when launched by torchrun, nothing otherwise
+    with distributed_session():  # a process group when launched by torchrun, nothing otherwise
+        return _run(cfg, run_dir)
+
+
+def _run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
     cfg = resolve_hardware(cfg)
     motions = load_motions(cfg)
     summary: dict[str, Any] = {"run_dir": str(run_dir)}

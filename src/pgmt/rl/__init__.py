@@ -2,7 +2,7 @@
 
 from pgmt.rl.checkpoint import architecture_signature, load_checkpoint, save_checkpoint
 from pgmt.rl.config import PPOConfig, TrainerConfig
-from pgmt.rl.distributed import DistInfo, init_distributed
+from pgmt.rl.distributed import DistInfo, distributed_session, init_distributed
 from pgmt.rl.gae import bootstrap_next_value, grouped_gae, normalize_and_combine
 from pgmt.rl.logger import FIXED_METRICS, MetricsLogger, plot_learning_curves, read_metrics
 from pgmt.rl.normalizer import NormalizedModule, ObservationNormalizer
@@ -23,6 +23,7 @@ __all__ = [
     "architecture_signature",
     "bootstrap_next_value",
     "checkpoint_path",
+    "distributed_session",
     "grouped_gae",
     "init_distributed",
     "latest_checkpoint",

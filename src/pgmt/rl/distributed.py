@@ -10,7 +10,8 @@ encoder) separately inside one loss module.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import torch
@@ -56,6 +57,25 @@ def init_distributed(backend: str | None = None) -> DistInfo:
             torch.cuda.set_device(local_rank)
         dist.init_process_group(backend=backend)
     return DistInfo(rank=dist.get_rank(), world_size=dist.get_world_size(), local_rank=local_rank)
+
+
+@contextmanager
+def distributed_session(backend: str | None = None) -> Iterator[DistInfo]:
+    """``init_distributed`` for the length of a ``with`` block.
+
+    A process group this call created is destroyed when the block ends, normally or by an
+    exception. A gloo group left for interpreter shutdown can abort the process (SIGABRT,
+    "terminate called without an active exception"), so a torchrun job would fail after its
+    work was done.
+    """
+    created = not dist.is_initialized()
+    info = init_distributed(backend)
+    created = created and dist.is_initialized()
+    try:
+        yield info
+    finally:
+        if created and dist.is_initialized():
+            dist.destroy_process_group()
 
 
 def get_dist_info() -> DistInfo:
