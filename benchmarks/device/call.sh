@@ -18,9 +18,11 @@ export WARP_CACHE_PATH=$PWD/.devkit/warp-cache TORCHINDUCTOR_CACHE_DIR=$PWD/.dev
 OUT=${OUT:?run on the device machine: OUT is its result folder}
 RUN=${RUN:-benchmarks/runs/stage1}
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/device.txt"
-# the kernel caches (warp's, inductor's) brought back by an earlier call (carry
-# .devkit/warp-cache.tgz)
-[ -f .devkit/warp-cache.tgz ] && tar xzf .devkit/warp-cache.tgz -C .devkit
+# the kernel caches (warp's, inductor's) brought back by an earlier call: carried as
+# .devkit/warp-cache.tgz this session, or committed as benchmarks/device/warp-cache.tgz
+for cache in .devkit/warp-cache.tgz benchmarks/device/warp-cache.tgz; do
+  [ -f $cache ] && tar xzf $cache -C .devkit && echo "kernel caches from $cache" && break
+done
 for b in ${BENCH:-}; do
   case $b in
     env|env-eager|env-compile) flag=""; [ $b = env-eager ] && flag=--no-cuda-graphs
