@@ -83,22 +83,59 @@ def test_weighted_attention_gradient_in_weight_is_finite_and_nonzero_at_zero():
     assert torch.allclose(g.grad, dg.sum((0, 2, 3)), atol=1e-9)
 
 
-def test_mhca_matches_float64_reference():
-    m = MultiHeadCrossAttention(query_dim=6, kv_dim=5, embed_dim=8, num_heads=2).double()
-    q = torch.randn(4, 1, 6, dtype=torch.float64)
-    kv = torch.randn(4, 7, 5, dtype=torch.float64)
-    got = m(q, kv)
+def _mhca64(m, q, kv):
+    """Reference MHCA in float64: project, attend head by head, project out."""
+    d = m.embed_dim
     Q = q @ m.q_proj.weight.T + m.q_proj.bias
     KV = kv @ m.kv_proj.weight.T + m.kv_proj.bias
-    K, V = KV[..., :8], KV[..., 8:]
+    K, V = KV[..., :d], KV[..., d:]
     heads = []
-    for hh in range(2):
-        sl = slice(4 * hh, 4 * hh + 4)
-        a = torch.softmax(Q[..., sl] @ K[..., sl].transpose(1, 2) / 2.0, dim=-1)
+    for hh in range(m.num_heads):
+        sl = slice(m.head_dim * hh, m.head_dim * (hh + 1))
+        a = torch.softmax(Q[..., sl] @ K[..., sl].transpose(1, 2) / m.head_dim**0.5, dim=-1)
         heads.append(a @ V[..., sl])
-    ref = torch.cat(heads, -1) @ m.out_proj.weight.T + m.out_proj.bias
-    assert got.shape == (4, 1, 8)
-    assert torch.allclose(got, ref, atol=1e-10)
+    return torch.cat(heads, -1) @ m.out_proj.weight.T + m.out_proj.bias
+
+
+# (queries, keys): few queries over more keys fold (1 query over 7 keys: 1*5*(8+14) < 7*8*6);
+# as many queries as keys project (7 over 7: 7*5*22 > 7*8*12)
+@pytest.mark.parametrize(("lq", "lk", "folds"), [(1, 7, True), (2, 10, True), (7, 7, False)])
+def test_mhca_matches_float64_reference(lq, lk, folds):
+    m = MultiHeadCrossAttention(query_dim=6, kv_dim=5, embed_dim=8, num_heads=2).double()
+    with torch.no_grad():
+        m.kv_proj.bias.normal_()  # a key bias too, which the folded path drops
+    assert m._folds(lq, lk, 5) == folds
+    q = torch.randn(4, lq, 6, dtype=torch.float64)
+    kv = torch.randn(4, lk, 5, dtype=torch.float64)
+    got = m(q, kv)
+    assert got.shape == (4, lq, 8)
+    assert torch.allclose(got, _mhca64(m, q, kv), atol=1e-10)
+
+
+def test_folded_attention_gives_the_projected_paths_gradients():
+    """Same loss gradient in every parameter and input on both paths (float64)."""
+    torch.manual_seed(1)
+    m = MultiHeadCrossAttention(query_dim=96, kv_dim=96, embed_dim=128, num_heads=4).double()
+    with torch.no_grad():
+        m.kv_proj.bias.normal_()
+    q = torch.randn(6, 1, 96, dtype=torch.float64, requires_grad=True)
+    kv = torch.randn(6, 10, 96, dtype=torch.float64, requires_grad=True)
+    target = torch.randn(6, 1, 128, dtype=torch.float64)
+    grads = {}
+    for folded in (True, False):
+        m._folds = lambda *shape, folded=folded: folded
+        m.zero_grad()
+        q.grad = kv.grad = None
+        projected = []
+        hook = m.kv_proj.register_forward_hook(lambda *a, calls=projected: calls.append(1))
+        (m(q, kv) - target).square().sum().backward()
+        hook.remove()
+        assert bool(projected) != folded  # the folded path never forms projected keys/values
+        grads[folded] = [q.grad, kv.grad] + [p.grad for p in m.parameters()]
+    for f, p in zip(grads[True], grads[False], strict=True):
+        torch.testing.assert_close(f, p, rtol=1e-9, atol=1e-12)
+    key_bias_grad = m.kv_proj.bias.grad[:128]  # softmax-invariant: zero on both paths
+    assert key_bias_grad.abs().max() < 1e-12
 
 
 def test_mhca_rejects_bad_config_and_half_rope():

@@ -19,6 +19,16 @@ def test_history_attention_shapes(batch):
     assert out.shape == (*batch, 128)
 
 
+def test_history_attention_folds_its_projections():
+    """One query over ten frames takes the folded path: the [B, 10, 256] projected keys and
+    values are never formed (they held most of a stage-2 update's activations)."""
+    m = build_module(HistoryAttentionConfig())
+    calls = []
+    m.attention.kv_proj.register_forward_hook(lambda *a: calls.append(1))
+    m(torch.randn(6, 96), torch.randn(6, 10, 96)).sum().backward()
+    assert calls == [] and m.attention.kv_proj.weight.grad.abs().sum() > 0
+
+
 def test_history_attention_knows_frame_order():
     m = build_module(HistoryAttentionConfig())
     o, h = torch.randn(5, 96), torch.randn(5, 10, 96)

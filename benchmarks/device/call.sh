@@ -3,7 +3,8 @@
 # Usage (on the device, from the repository root, after the kit's second half installed):
 #   TESTS=all BENCH="env" TRAIN_S=240 bash benchmarks/device/call.sh
 # TESTS: gpu-marked tests (`all`, or test files; beside the training when TRAIN_S is set).
-# BENCH: benchmarks (env, env-eager, env-compile, env-profile, scale-flat, scale-terrain);
+# BENCH: benchmarks (env, env-eager, env-compile, env-profile, policy, scale-flat,
+# scale-terrain);
 # SCALE_ARGS: extra `bench scale` options (e.g. "--worlds 8192").
 # TRAIN_S > 0 trains for that many seconds, resuming RUN when it holds a checkpoint; STAGE and
 # EXTRA pass a stage and extra Hydra overrides; LAUNCH is the launcher (default `python`, e.g.
@@ -36,6 +37,10 @@ for b in ${BENCH:-}; do
            --worlds $n --steps 50 --repeats 3 --profile 20 \
            --trace "$OUT/env_trace.json" > "$OUT/bench_env-profile.txt" 2>&1
          gzip "$OUT/env_trace.json"; tail -25 "$OUT/bench_env-profile.txt" ;;
+    policy) for extra in "" "--matmul-precision high" "--compile"; do  # a stage-2 minibatch at 15,360 envs
+           timeout 150 python -m pgmt.bench policy --device cuda --batch ${POLICY_BATCH:-92160} \
+             $extra
+         done > "$OUT/bench_policy.txt" 2>&1; cat "$OUT/bench_policy.txt" ;;
     scale-*) timeout 400 python -m pgmt.bench scale --scenes "${b#scale-}" ${SCALE_ARGS:-} \
                --out "$OUT/bench_${b}.md" > "$OUT/bench_${b}.log" 2>&1; tail -30 "$OUT/bench_${b}.log" ;;
   esac

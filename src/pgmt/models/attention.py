@@ -3,7 +3,9 @@
 Shapes: queries ``[B, Lq, query_dim]``, keys/values ``[B, L, kv_dim]`` with one flat batch dim;
 callers flatten their leading dims. Attention runs through
 ``torch.nn.functional.scaled_dot_product_attention`` unless per-key weights are given (the
-IFM's terrain gate), which need an explicit softmax (a handful of keys, so it is cheap).
+IFM's terrain gate), which need an explicit softmax (a handful of keys, so it is cheap). Without
+RoPE or key weights, few queries over more keys (the history attention: one query, ten frames)
+take a folded path that gives the same values without forming the projected keys and values.
 """
 
 from __future__ import annotations
@@ -79,6 +81,33 @@ class MultiHeadCrossAttention(nn.Module):
         self.kv_proj = nn.Linear(kv_dim, 2 * embed_dim)
         self.out_proj = nn.Linear(embed_dim, embed_dim)
 
+    def _folds(self, lq: int, lk: int, kv_dim: int) -> bool:
+        """True when `_folded_attention` costs fewer multiply-adds than projecting the keys and
+        values: ``Lq kv (D + H L) < L D (kv + Lq)`` (D = embed_dim, H heads, L keys)."""
+        d, h = self.embed_dim, self.num_heads
+        return lq * kv_dim * (d + h * lk) < lk * d * (kv_dim + lq)
+
+    def _folded_attention(self, q: Tensor, kv: Tensor) -> Tensor:
+        """Softmax attention of projected queries ``q [B, Lq, embed_dim]`` over the raw
+        ``kv [B, L, kv_dim]`` -> ``[B, Lq, embed_dim]`` (before ``out_proj``), the key projection
+        folded into the queries and the value projection moved after the weighted sum. Per head
+        h, with x_j the j-th key/value row:
+
+            q_h . (W_k^h x_j + b_k^h) = (W_k^h^T q_h) . x_j + q_h . b_k^h
+            sum_j a_hj (W_v^h x_j + b_v^h) = W_v^h (sum_j a_hj x_j) + b_v^h
+
+        The second term of the first line is the same for every key, so the softmax drops it
+        (``b_k`` gets a zero gradient on both paths); the second line uses sum_j a_hj = 1.
+        """
+        b, lq, _ = q.shape
+        h, d = self.num_heads, self.head_dim
+        w_k, w_v = self.kv_proj.weight.view(2, h, d, -1).unbind(0)  # [H, d, kv_dim] each
+        u = torch.einsum("bqhd,hdk->bqhk", q.view(b, lq, h, d), w_k) / math.sqrt(d)
+        scores = u.reshape(b, lq * h, -1) @ kv.transpose(1, 2)  # [B, Lq * H, L]
+        z = (scores.softmax(dim=-1) @ kv).view(b, lq, h, -1)  # [B, Lq, H, kv_dim]
+        out = torch.einsum("bqhk,hdk->bqhd", z, w_v).reshape(b, lq, self.embed_dim)
+        return out + self.kv_proj.bias[self.embed_dim :]
+
     def _heads(self, x: Tensor) -> Tensor:
         b, n, _ = x.shape
         return x.view(b, n, self.num_heads, self.head_dim).transpose(1, 2)  # [B, H, n, d]
@@ -96,6 +125,13 @@ class MultiHeadCrossAttention(nn.Module):
         (cos, sin) tables ``[Lq, d/2]`` / ``[L, d/2]`` of `rope_cos_sin` (both or neither);
         key_weight ``[H, L]``: optional non-negative per-key weights (see
         `weighted_softmax_attention`). Returns ``[B, Lq, embed_dim]``."""
+        if (
+            query_rope is None
+            and kv_rope is None
+            and key_weight is None
+            and self._folds(query.shape[1], kv.shape[1], kv.shape[2])
+        ):
+            return self.out_proj(self._folded_attention(self.q_proj(query), kv))
         q = self._heads(self.q_proj(query))  # [B, H, Lq, d]
         k, v = self.kv_proj(kv).chunk(2, dim=-1)
         k, v = self._heads(k), self._heads(v)  # [B, H, L, d]
