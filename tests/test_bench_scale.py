@@ -57,6 +57,8 @@ def test_cpu_table(tmp_path, capsys):
         # env/raw time per step = raw throughput / env throughput, from the printed figures
         assert _number(r[col["env/raw time"]]) == pytest.approx(raw / env, rel=2e-3, abs=2e-3)
         assert ppo == pytest.approx(4 * 24 / s_iter, rel=5e-3, abs=1.0)
+        collect, learn = _number(r[col["of which collect s"]]), _number(r[col["GAE + update s"]])
+        assert collect > 0 and learn > 0 and collect + learn <= s_iter + 2e-3  # printed to 1 ms
         for name in ("torch peak GiB", "torch reserved GiB", "warp pool GiB", "device used GiB"):
             assert r[col[name]] == "not run"  # no GPU memory on the CPU
     rows = [json.loads(ln) for ln in text.splitlines() if ln.startswith("{")]
@@ -66,6 +68,7 @@ def test_cpu_table(tmp_path, capsys):
         assert r["env_raw_ratio"] == pytest.approx(
             r["raw_env_steps_per_s"] / r["env_env_steps_per_s"], rel=1e-9
         )
+        assert r["ppo_learn_s"] == pytest.approx(r["ppo_advantage_s"] + r["ppo_update_s"])
     # no 8192 / 15,360 rows were measured: every target says so instead of a figure
     targets = report[report.index("Targets") :].splitlines()[1:]
     assert len(targets) == 5 and all(t.endswith(": not run") for t in targets)

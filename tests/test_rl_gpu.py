@@ -46,3 +46,32 @@ def test_trainer_resumes_on_cuda(tmp_path):
     second.resume(path)
     assert second.iteration == 2
     assert second.iterate()["ppo/initial_ratio_error"] < 1e-4
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_phase_clock_charges_queued_kernels_to_the_phase_that_queued_them():
+    from pgmt.rl.phases import PhaseClock
+
+    a = torch.randn(4096, 4096, device="cuda")
+    torch.cuda.synchronize()
+    clock = PhaseClock(torch.device("cuda"))
+    for _ in range(20):  # tens of ms of device work, queued in microseconds of host time
+        a = (a @ a).tanh_()
+    clock.mark("queue")
+    clock.mark("nothing")  # the host is here long before the device is
+    seconds = clock.seconds()
+    assert seconds["queue"] > 100 * seconds["nothing"] and seconds["queue"] > 1e-3
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_trainer_phases_fit_inside_the_iteration_on_cuda(tmp_path):
+    torch.manual_seed(0)
+    env = ToyReachEnv(512, device="cuda")
+    actor, critic = make_toy_actor_critic(env)
+    cfg = TrainerConfig(wandb=False, progress_bar=False, max_iterations=3)
+    trainer = Trainer(env, actor.to("cuda"), critic.to("cuda"), PPOConfig(), cfg, tmp_path)
+    for record in [trainer.iterate() for _ in range(3)]:
+        phases = [record[f"perf/{p}_s"] for p in ("collect", "advantage", "update")]
+        assert min(phases) > 0 and sum(phases) <= record["perf/s_per_iteration"]

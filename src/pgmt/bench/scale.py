@@ -19,7 +19,9 @@ Columns of a row (scene ``flat`` = ``build_scene(None)`` with the stage-1 ``pret
 - PPO: the training configuration (``RunConfig`` defaults through ``resolve_hardware`` and
   ``with_num_envs``; env and policy built by ``pgmt.run.build_env`` / ``build_policy_for``;
   stage-1 policy on flat, stage-2 on terrain, fresh weights), one warm-up ``Trainer.iterate()``
-  then the mean of ``--ppo-iters`` timed ones of ``--steps-per-env`` steps per env.
+  then the mean of ``--ppo-iters`` timed ones of ``--steps-per-env`` steps per env; of which
+  collect (the rollout: env steps and acting) and GAE + update, the trainer's
+  ``perf/<phase>_s`` (on CUDA the device's clock, `pgmt.rl.phases.PhaseClock`).
 - memory (CUDA, the PPO part of the row): torch peak = ``torch.cuda.max_memory_allocated``
   since ``reset_peak_memory_stats`` at the start of the PPO part (torch tensors only); torch
   reserved = ``torch.cuda.max_memory_reserved`` over the same span (what torch's caching
@@ -64,7 +66,10 @@ OOM = "OOM"
 ERROR = "error"
 GIB = 2**30
 PHYSICS_KEYS = ("raw_env_steps_per_s", "env_env_steps_per_s", "env_raw_ratio")
-PPO_KEYS = ("ppo_env_steps_per_s", "ppo_s_per_iteration", "ppo_initial_ratio_error")
+PPO_KEYS = ("ppo_env_steps_per_s", "ppo_s_per_iteration", "ppo_collect_s", "ppo_learn_s",
+            "ppo_initial_ratio_error")  # fmt: skip
+PPO_PHASES = ("collect", "advantage", "update")
+"""The trainer's ``perf/<phase>_s`` (`pgmt.rl.phases.PhaseClock`: the device's clock on CUDA)."""
 MEMORY_KEYS = ("torch_peak_gib", "torch_reserved_gib", "warp_pool_gib", "device_used_gib")
 COLUMNS: tuple[tuple[str, str, str], ...] = (  # (row key, heading, format)
     ("scene", "scene", "s"),
@@ -74,6 +79,8 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (  # (row key, heading, format)
     ("env_raw_ratio", "env/raw time", ".3f"),
     ("ppo_env_steps_per_s", "PPO env-steps/s", ",.0f"),
     ("ppo_s_per_iteration", "PPO s/iter", ".3f"),
+    ("ppo_collect_s", "of which collect s", ".3f"),
+    ("ppo_learn_s", "GAE + update s", ".3f"),
     ("ppo_initial_ratio_error", "PPO ratio error", ".1e"),
     ("torch_peak_gib", "torch peak GiB", ".2f"),
     ("torch_reserved_gib", "torch reserved GiB", ".2f"),
@@ -338,6 +345,7 @@ def measure_ppo(ctx: Context, scene: str, n: int) -> dict[str, Any]:
         trainer.iterate()  # warm-up: collector, first reset, CUDA graphs, allocator
         build_s = time.perf_counter() - t0
         wall, reported, ratio_error = [], [], []
+        phases: dict[str, list[float]] = {name: [] for name in PPO_PHASES}
         for _ in range(a.ppo_iters):
             _sync(dev)
             t1 = time.perf_counter()
@@ -346,12 +354,16 @@ def measure_ppo(ctx: Context, scene: str, n: int) -> dict[str, Any]:
             wall.append(time.perf_counter() - t1)
             reported.append(float(metrics["perf/s_per_iteration"]))
             ratio_error.append(float(metrics["ppo/initial_ratio_error"]))
+            for name, values in phases.items():
+                values.append(float(metrics[f"perf/{name}_s"]))
         out: dict[str, Any] = {
             "ppo_s_per_iteration": sum(wall) / len(wall),
             "ppo_trainer_s_per_iteration": sum(reported) / len(reported),
             "ppo_initial_ratio_error": max(ratio_error),
             "ppo_build_s": build_s,
+            **{f"ppo_{name}_s": sum(v) / len(v) for name, v in phases.items()},
         }
+        out["ppo_learn_s"] = out["ppo_advantage_s"] + out["ppo_update_s"]
         out["ppo_env_steps_per_s"] = n * a.steps_per_env / out["ppo_s_per_iteration"]
         if dev.type == "cuda":
             out["torch_peak_gib"] = torch.cuda.max_memory_allocated(dev) / GIB
@@ -581,7 +593,9 @@ def format_report(
         f"{args.micro_batches} micro-batch(es) per minibatch; policy parts compiled "
         f"(trainer.compile_model): {'yes' if args.compile_model else 'no'}. PPO ratio "
         "error = the largest ppo/initial_ratio_error of the timed iterations (|mean importance "
-        "ratio - 1| on the first minibatch, before any step: 0 when collector and update agree).",
+        "ratio - 1| on the first minibatch, before any step: 0 when collector and update agree). "
+        "Collect / GAE + update: the iteration's phases (trainer perf/<phase>_s; CUDA: timed by "
+        "CUDA events on the device's clock).",
         "- Memory (CUDA; the PPO part of the row): torch peak = torch.cuda.max_memory_allocated "
         "since the part began (torch tensors only); torch reserved = "
         "torch.cuda.max_memory_reserved over the same span (tensors + the allocator's cache); "

@@ -48,6 +48,7 @@ from pgmt.rl.distributed import (
 from pgmt.rl.episodes import EpisodeTracker
 from pgmt.rl.logger import MetricsLogger
 from pgmt.rl.normalizer import NormalizedModule, ObservationNormalizer
+from pgmt.rl.phases import PhaseClock
 from pgmt.rl.ppo import VALUE_KEY, PPOUpdate
 
 log = logging.getLogger(__name__)
@@ -366,6 +367,7 @@ class Trainer:
         t0 = time.perf_counter()
         if self._clock_origin is None:
             self._clock_origin = t0 - self.wall_s
+        phases = PhaseClock(self.device)
         data = next(self._collector_iter)
         log_prob_key = self.ppo.log_prob_key
         if log_prob_key not in data.keys(True, True):
@@ -373,13 +375,15 @@ class Trainer:
                 f"the collected batch has no {log_prob_key!r}: build the actor with "
                 "return_log_prob=True"
             )
-        t_collect = time.perf_counter() - t0
+        phases.mark("collect")
         metrics: dict[str, Any] = dict(self.tracker.consume(data))
         # PPO normalises each chunk and minibatch itself (no normalised copy of the rollout);
         # the statistics move only after the update, as the collector acted with them
         batch = data.copy()
         metrics.update(self.ppo.compute_advantage(batch, final_obs=self._final_obs()))
+        phases.mark("advantage")
         metrics.update(self.ppo.update(batch))
+        phases.mark("update")
         if self.normalizer is not None:
             self.normalizer.update(data)
         metrics.update(self._env_stats())
@@ -400,7 +404,7 @@ class Trainer:
                 "stage": self.cfg.stage,
                 "perf/env_steps_per_s": steps / elapsed,
                 "perf/s_per_iteration": elapsed,
-                "perf/collect_s": t_collect,
+                **{f"perf/{name}_s": sec for name, sec in phases.seconds().items()},
                 "perf/peak_gpu_mem_gib": peak,
                 "time/wall_s": self.wall_s,
             }
