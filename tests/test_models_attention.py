@@ -83,59 +83,88 @@ def test_weighted_attention_gradient_in_weight_is_finite_and_nonzero_at_zero():
     assert torch.allclose(g.grad, dg.sum((0, 2, 3)), atol=1e-9)
 
 
-def _mhca64(m, q, kv):
-    """Reference MHCA in float64: project, attend head by head, project out."""
-    d = m.embed_dim
+def _mhca64(m, q, kv, q_pos=None, kv_pos=None, key_weight=None, base=100.0):
+    """Reference MHCA in float64: project, rotate (pair by pair, `_rope64`), weight the
+    exponentials per key, attend head by head, project out."""
+    d, hd = m.embed_dim, m.head_dim
     Q = q @ m.q_proj.weight.T + m.q_proj.bias
     KV = kv @ m.kv_proj.weight.T + m.kv_proj.bias
     K, V = KV[..., :d], KV[..., d:]
     heads = []
     for hh in range(m.num_heads):
-        sl = slice(m.head_dim * hh, m.head_dim * (hh + 1))
-        a = torch.softmax(Q[..., sl] @ K[..., sl].transpose(1, 2) / m.head_dim**0.5, dim=-1)
-        heads.append(a @ V[..., sl])
+        sl = slice(hd * hh, hd * (hh + 1))
+        qh, kh = Q[..., sl], K[..., sl]
+        if q_pos is not None:
+            qh = torch.stack([_rope64(qh[:, i], q_pos[i], base) for i in range(len(q_pos))], 1)
+            kh = torch.stack([_rope64(kh[:, j], kv_pos[j], base) for j in range(len(kv_pos))], 1)
+        e = torch.exp(qh @ kh.transpose(1, 2) / hd**0.5)
+        if key_weight is not None:
+            e = e * key_weight[hh]
+        heads.append((e / e.sum(-1, keepdim=True)) @ V[..., sl])
     return torch.cat(heads, -1) @ m.out_proj.weight.T + m.out_proj.bias
 
 
+def _mhca_inputs(m, lq, lk, rope, weighted):
+    """Random inputs and, as asked, RoPE tables and per-key weights (one of them zero)."""
+    q = torch.randn(4, lq, m.q_proj.in_features, dtype=torch.float64)
+    kv = torch.randn(4, lk, m.kv_proj.in_features, dtype=torch.float64)
+    kwargs, ref = {}, {}
+    if rope:
+        q_pos, kv_pos = [float(i) for i in range(lq)], [float(2**j - 1) for j in range(lk)]
+        inv = rope_inverse_frequencies(m.head_dim, 100.0)
+        kwargs["query_rope"] = [t.double() for t in rope_cos_sin(torch.tensor(q_pos), inv)]
+        kwargs["kv_rope"] = [t.double() for t in rope_cos_sin(torch.tensor(kv_pos), inv)]
+        ref.update(q_pos=q_pos, kv_pos=kv_pos)
+    if weighted:
+        w = torch.rand(m.num_heads, lk, dtype=torch.float64) + 0.1
+        w[:, -1] = 0.0
+        kwargs["key_weight"] = ref["key_weight"] = w
+    return q, kv, kwargs, ref
+
+
 # (queries, keys): few queries over more keys fold (1 query over 7 keys: 1*5*(8+14) < 7*8*6);
-# as many queries as keys project (7 over 7: 7*5*22 > 7*8*12)
+# as many queries as keys project (7 over 7: 7*5*22 > 7*8*12). RoPE or key weights leave only
+# the value projection to fold.
 @pytest.mark.parametrize(("lq", "lk", "folds"), [(1, 7, True), (2, 10, True), (7, 7, False)])
-def test_mhca_matches_float64_reference(lq, lk, folds):
+@pytest.mark.parametrize(("rope", "weighted"), [(False, False), (True, False), (True, True)])
+def test_mhca_matches_float64_reference(lq, lk, folds, rope, weighted):
     m = MultiHeadCrossAttention(query_dim=6, kv_dim=5, embed_dim=8, num_heads=2).double()
     with torch.no_grad():
-        m.kv_proj.bias.normal_()  # a key bias too, which the folded path drops
-    assert m._folds(lq, lk, 5) == folds
-    q = torch.randn(4, lq, 6, dtype=torch.float64)
-    kv = torch.randn(4, lk, 5, dtype=torch.float64)
-    got = m(q, kv)
+        m.kv_proj.bias.normal_()  # a key bias too, which the key fold drops
+    assert m._fold_is_cheaper(lq, lk, 5) == folds
+    q, kv, kwargs, ref = _mhca_inputs(m, lq, lk, rope, weighted)
+    got = m(q, kv, **kwargs)
     assert got.shape == (4, lq, 8)
-    assert torch.allclose(got, _mhca64(m, q, kv), atol=1e-10)
+    assert torch.allclose(got, _mhca64(m, q, kv, **ref), atol=1e-10)
 
 
-def test_folded_attention_gives_the_projected_paths_gradients():
-    """Same loss gradient in every parameter and input on both paths (float64)."""
+@pytest.mark.parametrize(("rope", "weighted"), [(False, False), (True, True), (False, True)])
+def test_folded_attention_gives_the_projected_paths_gradients(rope, weighted):
+    """Same loss gradient in every parameter and input on both paths (float64), at the
+    history attention's sizes (one query, ten keys, four heads)."""
     torch.manual_seed(1)
     m = MultiHeadCrossAttention(query_dim=96, kv_dim=96, embed_dim=128, num_heads=4).double()
     with torch.no_grad():
         m.kv_proj.bias.normal_()
-    q = torch.randn(6, 1, 96, dtype=torch.float64, requires_grad=True)
-    kv = torch.randn(6, 10, 96, dtype=torch.float64, requires_grad=True)
-    target = torch.randn(6, 1, 128, dtype=torch.float64)
+    q, kv, kwargs, _ = _mhca_inputs(m, 1, 10, rope, weighted)
+    q.requires_grad_(True)
+    kv.requires_grad_(True)
+    target = torch.randn(4, 1, 128, dtype=torch.float64)
     grads = {}
     for folded in (True, False):
-        m._folds = lambda *shape, folded=folded: folded
+        m._fold_is_cheaper = lambda *shape, folded=folded: folded
         m.zero_grad()
         q.grad = kv.grad = None
         projected = []
         hook = m.kv_proj.register_forward_hook(lambda *a, calls=projected: calls.append(1))
-        (m(q, kv) - target).square().sum().backward()
+        (m(q, kv, **kwargs) - target).square().sum().backward()
         hook.remove()
-        assert bool(projected) != folded  # the folded path never forms projected keys/values
+        assert bool(projected) != folded  # a folded path never projects every key and value
         grads[folded] = [q.grad, kv.grad] + [p.grad for p in m.parameters()]
     for f, p in zip(grads[True], grads[False], strict=True):
         torch.testing.assert_close(f, p, rtol=1e-9, atol=1e-12)
-    key_bias_grad = m.kv_proj.bias.grad[:128]  # softmax-invariant: zero on both paths
-    assert key_bias_grad.abs().max() < 1e-12
+    if not rope:  # the key bias shifts every logit alike: zero gradient on both paths
+        assert m.kv_proj.bias.grad[:128].abs().max() < 1e-12
 
 
 def test_mhca_rejects_bad_config_and_half_rope():

@@ -21,12 +21,24 @@ def test_history_attention_shapes(batch):
 
 def test_history_attention_folds_its_projections():
     """One query over ten frames takes the folded path: the [B, 10, 256] projected keys and
-    values are never formed (they held most of a stage-2 update's activations)."""
+    values are never formed."""
     m = build_module(HistoryAttentionConfig())
     calls = []
     m.attention.kv_proj.register_forward_hook(lambda *a: calls.append(1))
     m(torch.randn(6, 96), torch.randn(6, 10, 96)).sum().backward()
     assert calls == [] and m.attention.kv_proj.weight.grad.abs().sum() > 0
+
+
+def test_ifm_folds_its_value_projection():
+    """s_hist over 1 + 5 reference + 4 terrain tokens: the keys are projected (RoPE), the
+    values are not ([B, 10, 128] of them are never formed)."""
+    ifm = build_module(IntentFusionConfig(num_terrain_tokens=4, terrain_gate_init=1.0))
+    calls = []
+    ifm.attention.kv_proj.register_forward_hook(lambda *a: calls.append(1))
+    out = ifm(torch.randn(6, 128), torch.randn(6, 5, 61), torch.randn(6, 4, 128))
+    out.sum().backward()
+    grad = ifm.attention.kv_proj.weight.grad
+    assert calls == [] and grad[:128].abs().sum() > 0 and grad[128:].abs().sum() > 0
 
 
 def test_history_attention_knows_frame_order():

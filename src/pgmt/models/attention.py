@@ -3,9 +3,10 @@
 Shapes: queries ``[B, Lq, query_dim]``, keys/values ``[B, L, kv_dim]`` with one flat batch dim;
 callers flatten their leading dims. Attention runs through
 ``torch.nn.functional.scaled_dot_product_attention`` unless per-key weights are given (the
-IFM's terrain gate), which need an explicit softmax (a handful of keys, so it is cheap). Without
-RoPE or key weights, few queries over more keys (the history attention: one query, ten frames)
-take a folded path that gives the same values without forming the projected keys and values.
+IFM's terrain gate), which need an explicit softmax (a handful of keys, so it is cheap). Few
+queries over more keys (one query over ten frames or tokens, as in the history attention and the
+IFM) fold the value projection, and without RoPE or key weights the key projection too: the same
+values, without projecting every key (`MultiHeadCrossAttention.forward`).
 """
 
 from __future__ import annotations
@@ -40,21 +41,30 @@ def rope_rotate(x: Tensor, cos: Tensor, sin: Tensor) -> Tensor:
     return torch.cat((x1 * cos - x2 * sin, x1 * sin + x2 * cos), dim=-1)
 
 
-def weighted_softmax_attention(q: Tensor, k: Tensor, v: Tensor, key_weight: Tensor) -> Tensor:
-    """Softmax attention whose unnormalised weights are scaled per head and key:
+def softmax_weights(logits: Tensor, key_weight: Tensor | None = None) -> Tensor:
+    """Attention weights ``[B, H, Lq, L]`` from ``logits`` (already scaled); with
+    ``key_weight [H, L]`` (>= 0) the unnormalised weights are scaled per head and key:
 
-        a_hj = w_hj exp(q_h . k_hj / sqrt(d)) / sum_l w_hl exp(q_h . k_hl / sqrt(d)),
+        a_hj = w_hj exp(l_hj) / sum_l w_hl exp(l_hl),
 
     i.e. a logit bias log(w_hj), but well defined (with a finite gradient in w) at w = 0.
-    q ``[B, H, Lq, d]``, k, v ``[B, H, L, d]``, key_weight ``[H, L]`` (>= 0) -> ``[B, H, Lq, d]``.
     """
-    logits = (q @ k.transpose(-1, -2)) / math.sqrt(q.shape[-1])  # [B, H, Lq, L]
+    if key_weight is None:
+        return logits.softmax(dim=-1)
     w = key_weight[:, None, :]  # [H, 1, L]
     # Stabiliser: the largest biased logit (w = 0 keys counted with log(1e-30)); detached since
     # the softmax does not depend on it.
     shift = (logits + w.clamp_min(1e-30).log()).amax(dim=-1, keepdim=True).detach()
     e = w * torch.exp(logits - shift)  # [B, H, Lq, L]
-    return (e / e.sum(dim=-1, keepdim=True)) @ v
+    return e / e.sum(dim=-1, keepdim=True)
+
+
+def weighted_softmax_attention(q: Tensor, k: Tensor, v: Tensor, key_weight: Tensor) -> Tensor:
+    """Softmax attention with the per-key weights of `softmax_weights`.
+    q ``[B, H, Lq, d]``, k, v ``[B, H, L, d]``, key_weight ``[H, L]`` (>= 0) -> ``[B, H, Lq, d]``.
+    """
+    logits = (q @ k.transpose(-1, -2)) / math.sqrt(q.shape[-1])  # [B, H, Lq, L]
+    return softmax_weights(logits, key_weight) @ v
 
 
 class MultiHeadCrossAttention(nn.Module):
@@ -81,32 +91,12 @@ class MultiHeadCrossAttention(nn.Module):
         self.kv_proj = nn.Linear(kv_dim, 2 * embed_dim)
         self.out_proj = nn.Linear(embed_dim, embed_dim)
 
-    def _folds(self, lq: int, lk: int, kv_dim: int) -> bool:
-        """True when `_folded_attention` costs fewer multiply-adds than projecting the keys and
-        values: ``Lq kv (D + H L) < L D (kv + Lq)`` (D = embed_dim, H heads, L keys)."""
+    def _fold_is_cheaper(self, lq: int, lk: int, kv_dim: int) -> bool:
+        """Whether folding a projection (keys or values, the same count for both) costs fewer
+        multiply-adds than projecting every key: ``Lq kv (D + H L) < L D (kv + Lq)``
+        (D = embed_dim, H heads, L keys; see `forward`)."""
         d, h = self.embed_dim, self.num_heads
         return lq * kv_dim * (d + h * lk) < lk * d * (kv_dim + lq)
-
-    def _folded_attention(self, q: Tensor, kv: Tensor) -> Tensor:
-        """Softmax attention of projected queries ``q [B, Lq, embed_dim]`` over the raw
-        ``kv [B, L, kv_dim]`` -> ``[B, Lq, embed_dim]`` (before ``out_proj``), the key projection
-        folded into the queries and the value projection moved after the weighted sum. Per head
-        h, with x_j the j-th key/value row:
-
-            q_h . (W_k^h x_j + b_k^h) = (W_k^h^T q_h) . x_j + q_h . b_k^h
-            sum_j a_hj (W_v^h x_j + b_v^h) = W_v^h (sum_j a_hj x_j) + b_v^h
-
-        The second term of the first line is the same for every key, so the softmax drops it
-        (``b_k`` gets a zero gradient on both paths); the second line uses sum_j a_hj = 1.
-        """
-        b, lq, _ = q.shape
-        h, d = self.num_heads, self.head_dim
-        w_k, w_v = self.kv_proj.weight.view(2, h, d, -1).unbind(0)  # [H, d, kv_dim] each
-        u = torch.einsum("bqhd,hdk->bqhk", q.view(b, lq, h, d), w_k) / math.sqrt(d)
-        scores = u.reshape(b, lq * h, -1) @ kv.transpose(1, 2)  # [B, Lq * H, L]
-        z = (scores.softmax(dim=-1) @ kv).view(b, lq, h, -1)  # [B, Lq, H, kv_dim]
-        out = torch.einsum("bqhk,hdk->bqhd", z, w_v).reshape(b, lq, self.embed_dim)
-        return out + self.kv_proj.bias[self.embed_dim :]
 
     def _heads(self, x: Tensor) -> Tensor:
         b, n, _ = x.shape
@@ -123,26 +113,48 @@ class MultiHeadCrossAttention(nn.Module):
     ) -> Tensor:
         """query ``[B, Lq, query_dim]``, kv ``[B, L, kv_dim]``; query_rope / kv_rope: the
         (cos, sin) tables ``[Lq, d/2]`` / ``[L, d/2]`` of `rope_cos_sin` (both or neither);
-        key_weight ``[H, L]``: optional non-negative per-key weights (see
-        `weighted_softmax_attention`). Returns ``[B, Lq, embed_dim]``."""
-        if (
-            query_rope is None
-            and kv_rope is None
-            and key_weight is None
-            and self._folds(query.shape[1], kv.shape[1], kv.shape[2])
-        ):
-            return self.out_proj(self._folded_attention(self.q_proj(query), kv))
-        q = self._heads(self.q_proj(query))  # [B, H, Lq, d]
-        k, v = self.kv_proj(kv).chunk(2, dim=-1)
-        k, v = self._heads(k), self._heads(v)  # [B, H, L, d]
+        key_weight ``[H, L]``: optional non-negative per-key weights (see `softmax_weights`).
+        Returns ``[B, Lq, embed_dim]``.
+
+        Few queries over more keys fold the projections instead of applying them to every
+        key (same values; per head h, x_j the j-th row of ``kv``):
+
+        - values: sum_j a_hj (W_v^h x_j + b_v^h) = W_v^h (sum_j a_hj x_j) + b_v^h, as the
+          weights sum to 1;
+        - keys, without RoPE or key weights: q_h . (W_k^h x_j + b_k^h) = (W_k^h^T q_h) . x_j +
+          q_h . b_k^h, whose second term is the same for every key and cancels in the softmax
+          (so ``b_k`` gets a zero gradient either way). RoPE rotates each key by its own
+          position, which this cannot fold.
+        """
         if (query_rope is None) != (kv_rope is None):
             raise ValueError("pass both query_rope and kv_rope, or neither")
+        b, lq, _ = query.shape
+        h, d, dim = self.num_heads, self.head_dim, self.embed_dim
+        fold = self._fold_is_cheaper(lq, kv.shape[1], kv.shape[2])
+        q = self._heads(self.q_proj(query))  # [B, H, Lq, d]
         if query_rope is not None:
             q = rope_rotate(q, *query_rope)
-            k = rope_rotate(k, *kv_rope)
-        if key_weight is None:
-            out = F.scaled_dot_product_attention(q, k, v)
+        if not fold:
+            k, v = (self._heads(x) for x in self.kv_proj(kv).chunk(2, dim=-1))  # [B, H, L, d]
+            if kv_rope is not None:
+                k = rope_rotate(k, *kv_rope)
+            if key_weight is None:
+                out = F.scaled_dot_product_attention(q, k, v)
+            else:
+                out = weighted_softmax_attention(q, k, v, key_weight)
+            return self.out_proj(out.transpose(1, 2).reshape(b, lq, dim))
+        w_k, w_v = self.kv_proj.weight.view(2, h, d, -1).unbind(0)  # [H, d, kv_dim] each
+        b_k, b_v = self.kv_proj.bias.chunk(2)  # [embed_dim] each
+        if query_rope is None and key_weight is None:
+            u = torch.einsum("bhqd,hdk->bhqk", q, w_k)  # W_k^h^T q_h: [B, H, Lq, kv_dim]
+            logits = u.reshape(b, h * lq, -1) @ kv.transpose(1, 2)  # [B, H * Lq, L]
+            logits = logits.view(b, h, lq, -1)
         else:
-            out = weighted_softmax_attention(q, k, v, key_weight)
-        b, _, lq, _ = out.shape
-        return self.out_proj(out.transpose(1, 2).reshape(b, lq, self.embed_dim))
+            k = self._heads(F.linear(kv, self.kv_proj.weight[:dim], b_k))  # [B, H, L, d]
+            if kv_rope is not None:
+                k = rope_rotate(k, *kv_rope)
+            logits = q @ k.transpose(-1, -2)  # [B, H, Lq, L]
+        a = softmax_weights(logits / math.sqrt(d), key_weight)  # [B, H, Lq, L]
+        z = (a.reshape(b, h * lq, -1) @ kv).view(b, h, lq, -1)  # sum_j a_hj x_j: [B, H, Lq, kv]
+        out = torch.einsum("bhqk,hdk->bqhd", z, w_v).reshape(b, lq, dim) + b_v
+        return self.out_proj(out)
