@@ -37,9 +37,10 @@ for b in ${BENCH:-}; do
            --worlds $n --steps 50 --repeats 3 --profile 20 \
            --trace "$OUT/env_trace.json" > "$OUT/bench_env-profile.txt" 2>&1
          gzip "$OUT/env_trace.json"; tail -25 "$OUT/bench_env-profile.txt" ;;
-    policy) for extra in "" "--matmul-precision high" "--compile"; do  # a stage-2 minibatch at 15,360 envs
-           timeout 150 python -m pgmt.bench policy --device cuda --batch ${POLICY_BATCH:-92160} \
-             $extra
+    policy) # acting on 15,360 envs (forward column), then one PPO minibatch at 15,360 envs
+         for extra in "--batch 15360" "--batch 92160" "--batch 92160 --matmul-precision high" \
+                      "--batch 92160 --compile"; do
+           timeout 150 python -m pgmt.bench policy --device cuda $extra
          done > "$OUT/bench_policy.txt" 2>&1; cat "$OUT/bench_policy.txt" ;;
     scale-*) timeout 400 python -m pgmt.bench scale --scenes "${b#scale-}" ${SCALE_ARGS:-} \
                --out "$OUT/bench_${b}.md" > "$OUT/bench_${b}.log" 2>&1; tail -30 "$OUT/bench_${b}.log" ;;
