@@ -7,6 +7,7 @@ import torch
 
 from pgmt.bench.__main__ import main
 from pgmt.bench.policy import policy_config, random_observations, saved_bytes
+from pgmt.envs import EnvConfig, TrackingEnv
 from pgmt.models import build_policy
 
 
@@ -26,12 +27,24 @@ def test_saved_bytes_counts_activations_once_and_leaves_out_parameters_and_input
     assert with_input == n + 8 * 5 * 4
 
 
-def test_random_observations_fit_the_stage2_policy():
-    cfg = policy_config(2, "fixed")
-    assert cfg.perception and cfg.terrain.encoder == "fixed" and len(cfg.reward_groups) == 4
+@pytest.mark.parametrize("stage", [1, 2])
+def test_random_observations_have_the_default_envs_shapes(stage, two_clip_world):
+    """The bench feeds the policy what the default env observes (privileged width, history,
+    reference frames, elevation map), and the policy of that config takes it."""
+    terrain, motions = two_clip_world
+    env_stage = "pretrain" if stage == 1 else "inject"
+    env = TrackingEnv(EnvConfig(num_envs=2, stage=env_stage), motions,
+                      terrain=terrain if stage == 2 else None)  # fmt: skip
+    observed = env.reset()["obs"]
+    cfg = policy_config(stage, "fixed")
+    fake = random_observations(cfg, 2, torch.device("cpu"))["obs"]
+    assert set(fake.keys()) == set(observed.keys())
+    for key in observed.keys():
+        assert fake[key].shape == observed[key].shape, key
+    assert cfg.reward_groups == list(env.reward_groups)
     policy = build_policy(cfg)
     out = policy.critic_head_module(policy.actor(random_observations(cfg, 3, torch.device("cpu"))))
-    assert out["loc"].shape == (3, 29) and out["state_value"].shape == (3, 4)
+    assert out["loc"].shape == (3, 29) and out["state_value"].shape == (3, len(env.reward_groups))
 
 
 def test_cli_prints_rows_whose_saved_memory_grows_with_the_batch(capsys):

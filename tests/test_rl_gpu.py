@@ -8,20 +8,27 @@ from pgmt.rl.toy import ToyReachEnv, make_toy_actor_critic
 from pgmt.rl.trainer import Trainer
 
 
+def _cuda_trainer(run_dir, num_envs: int, **options) -> Trainer:
+    """The toy task's trainer with env, actor and critic on the GPU."""
+    env = ToyReachEnv(num_envs, device="cuda")
+    actor, critic = make_toy_actor_critic(env)
+    cfg = TrainerConfig(wandb=False, progress_bar=False, **options)
+    return Trainer(env, actor.to("cuda"), critic.to("cuda"), PPOConfig(), cfg, run_dir)
+
+
 @pytest.mark.gpu
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
 def test_trainer_runs_on_cuda_and_acts_with_the_updated_weights(tmp_path):
     torch.manual_seed(0)
-    env = ToyReachEnv(512, device="cuda")
-    actor, critic = make_toy_actor_critic(env)
-    actor.to("cuda")
-    critic.to("cuda")
-    cfg = TrainerConfig(wandb=False, progress_bar=False, max_iterations=6, save_every=3)
-    trainer = Trainer(env, actor, critic, PPOConfig(), cfg, tmp_path)
+    trainer = _cuda_trainer(tmp_path, 512, max_iterations=6, save_every=3)
     records = [trainer.iterate() for _ in range(6)]
     # the collector acted with the weights being trained: the ratio starts at 1 every iteration
     assert all(r["ppo/initial_ratio_error"] < 1e-4 for r in records)
     assert records[-1]["perf/peak_gpu_mem_gib"] > 0
+    # the phases, on the device's clock, fit inside the iteration's wall time
+    for record in records:
+        phases = [record[f"perf/{p}_s"] for p in ("collect", "advantage", "update")]
+        assert min(phases) > 0 and sum(phases) <= record["perf/s_per_iteration"]
     assert trainer.save().is_file()
 
 
@@ -31,18 +38,11 @@ def test_trainer_resumes_on_cuda(tmp_path):
     """A checkpoint loads back onto the GPU (generator states must stay CPU byte tensors) and
     training goes on from its iteration."""
     torch.manual_seed(0)
-    cfg = TrainerConfig(wandb=False, progress_bar=False, max_iterations=4, save_every=2)
-
-    def make() -> Trainer:
-        env = ToyReachEnv(256, device="cuda")
-        actor, critic = make_toy_actor_critic(env)
-        return Trainer(env, actor.to("cuda"), critic.to("cuda"), PPOConfig(), cfg, tmp_path)
-
-    first = make()
+    first = _cuda_trainer(tmp_path, 256, max_iterations=4, save_every=2)
     for _ in range(2):
         first.iterate()
     path = first.save()
-    second = make()
+    second = _cuda_trainer(tmp_path, 256, max_iterations=4, save_every=2)
     second.resume(path)
     assert second.iteration == 2
     assert second.iterate()["ppo/initial_ratio_error"] < 1e-4
@@ -62,16 +62,3 @@ def test_phase_clock_charges_queued_kernels_to_the_phase_that_queued_them():
     clock.mark("nothing")  # the host is here long before the device is
     seconds = clock.seconds()
     assert seconds["queue"] > 100 * seconds["nothing"] and seconds["queue"] > 1e-3
-
-
-@pytest.mark.gpu
-@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
-def test_trainer_phases_fit_inside_the_iteration_on_cuda(tmp_path):
-    torch.manual_seed(0)
-    env = ToyReachEnv(512, device="cuda")
-    actor, critic = make_toy_actor_critic(env)
-    cfg = TrainerConfig(wandb=False, progress_bar=False, max_iterations=3)
-    trainer = Trainer(env, actor.to("cuda"), critic.to("cuda"), PPOConfig(), cfg, tmp_path)
-    for record in [trainer.iterate() for _ in range(3)]:
-        phases = [record[f"perf/{p}_s"] for p in ("collect", "advantage", "update")]
-        assert min(phases) > 0 and sum(phases) <= record["perf/s_per_iteration"]

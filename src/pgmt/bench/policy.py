@@ -24,6 +24,8 @@ from tensordict import TensorDict
 from tensordict.nn import InteractionType, set_interaction_type
 from torch.autograd.graph import saved_tensors_hooks
 
+from pgmt.bench.env import _sync
+from pgmt.bench.scale import format_table
 from pgmt.models.config import STAGE1_GROUPS, STAGE2_GROUPS, TERRAIN_ENCODER_KINDS
 
 MIB = 2**20
@@ -98,11 +100,6 @@ def random_observations(model_cfg, batch: int, device: torch.device) -> TensorDi
     if c.perception:
         obs["elevation"] = 0.1 * torch.randn(batch, c.map_size, c.map_size) - 0.75
     return TensorDict({"obs": obs}, batch_size=[batch]).to(device)
-
-
-def _sync(device: torch.device) -> None:
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
 
 
 def saved_bytes(fn, exclude: list[torch.Tensor]) -> tuple[Any, int]:
@@ -186,17 +183,6 @@ def rows_to_run(args: argparse.Namespace) -> list[tuple[str, int, str | None]]:
     return rows
 
 
-def format_table(rows: list[dict[str, Any]]) -> str:
-    lines = [
-        "| " + " | ".join(h for _, h, _ in COLUMNS) + " |",
-        "|" + "---|" * len(COLUMNS),
-    ]
-    for row in rows:
-        cells = [v if isinstance(v := row[k], str) else format(v, f) for k, _, f in COLUMNS]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
 def run(args: argparse.Namespace) -> int:
     from pgmt.bench.sim import machine_name
     from pgmt.models import build_policy
@@ -228,5 +214,5 @@ def run(args: argparse.Namespace) -> int:
         print(f"policy minibatch on {machine_name(args.device)}: {args.batch} samples, "
               f"compile {args.compile}, float32 matmul precision {args.matmul_precision}, "
               f"fastest of {args.repeats}")  # fmt: skip
-        print(format_table(results))
+        print(format_table(results, COLUMNS))
     return 0

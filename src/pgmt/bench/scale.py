@@ -514,11 +514,15 @@ def _fmt(value: Any, spec: str) -> str:
     return format(value, spec)
 
 
-def format_table(rows: list[dict[str, Any]]) -> str:
-    lines = ["| " + " | ".join(h for _, h, _ in COLUMNS) + " |",
-             "|" + "|".join("---" for _ in COLUMNS) + "|"]  # fmt: skip
+def format_table(
+    rows: list[dict[str, Any]], columns: tuple[tuple[str, str, str], ...] = COLUMNS
+) -> str:
+    """Markdown table of ``rows``, one column per ``(row key, heading, format)``; marker
+    strings (``not run``, ``OOM``, ``n/a``) as they are."""
+    lines = ["| " + " | ".join(h for _, h, _ in columns) + " |",
+             "|" + "|".join("---" for _ in columns) + "|"]  # fmt: skip
     for row in rows:
-        lines.append("| " + " | ".join(_fmt(row[k], f) for k, _, f in COLUMNS) + " |")
+        lines.append("| " + " | ".join(_fmt(row[k], f) for k, _, f in columns) + " |")
     return "\n".join(lines)
 
 
