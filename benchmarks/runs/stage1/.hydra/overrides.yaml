@@ -1,0 +1,6 @@
+- device=cuda
+- stage=pretrain
+- trainer.wandb=false
+- trainer.progress_bar=false
+- trainer.save_every=25
+- trainer.time_budget_s=300
