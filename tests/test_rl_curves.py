@@ -46,7 +46,10 @@ def runs(tmp_path):
             _rec(2, 60.0, 200, None, None, 0.5, tracking=None, regularization=-0.4),
             _rec(3, 90.0, 300, 999.0, 0.9, 9.0, tracking=9.0, regularization=9.0),  # lost
             _rec(4, 120.0, 400, 999.0, 0.9, 9.0, tracking=9.0, regularization=9.0),  # lost
-            _rec(3, 72.0, 300, 75.0, 0.25, 1.0, 0.5, tracking=2.0, regularization=-0.25),
+            {
+                **_rec(3, 72.0, 300, 75.0, 0.25, 1.0, 0.5, tracking=2.0, regularization=-0.25),
+                "run/resumed": 1,  # the trainer's tag on the first record after a resume
+            },
             _rec(4, 84.0, 400, 100.0, 0.5, 1.5, tracking=3.0, regularization=-0.125),
         ],
     )
@@ -67,13 +70,13 @@ def runs(tmp_path):
 # Episode length: control steps x 0.02 s.
 EXPECTED = [
     "stage,iteration,env_steps,gpu_minutes,episode_length_s,timeout_rate,failure_rate,"
-    "terrain_level,return_perception,return_regularization,return_tracking",
-    "pre,1,100,0.5,1.0,0.0,,0.0,,-0.5,1.0",
-    "pre,2,200,1.0,,,,0.5,,-0.4,",
-    "pre,3,300,1.2,1.5,0.25,0.5,1.0,,-0.25,2.0",
-    "pre,4,400,1.4,2.0,0.5,,1.5,,-0.125,3.0",
-    "perc,1,50,1.6,0.5,0.0,,2.0,0.5,,",
-    "perc,2,100,2.2,3.0,1.0,,2.5,0.75,,4.0",
+    "terrain_level,resumed,return_perception,return_regularization,return_tracking",
+    "pre,1,100,0.5,1.0,0.0,,0.0,,,-0.5,1.0",
+    "pre,2,200,1.0,,,,0.5,,,-0.4,",
+    "pre,3,300,1.2,1.5,0.25,0.5,1.0,1,,-0.25,2.0",
+    "pre,4,400,1.4,2.0,0.5,,1.5,,,-0.125,3.0",
+    "perc,1,50,1.6,0.5,0.0,,2.0,,0.5,,",
+    "perc,2,100,2.2,3.0,1.0,,2.5,,0.75,,4.0",
 ]
 
 
@@ -122,12 +125,14 @@ def test_figure_axes_gaps_and_boundary(runs, tmp_path):
         "curriculum terrain level",
     ]
     length_ax, return_ax = axes[0], axes[1]
-    curve, boundary = length_ax.lines  # the curve, then the stage-boundary line
+    curve, boundary, resume = length_ax.lines  # the curve, the stage boundary, the resume
     assert list(curve.get_xdata()) == [0.5, 1.0, 1.2, 1.4, 1.6, 2.2]
     y = list(curve.get_ydata())
     assert y[1] != y[1] and y[0] == 1.0 and y[2] == 1.5  # None is a NaN gap, not 0
     assert list(boundary.get_xdata()) == [1.4, 1.4]  # end of stage 1
-    assert [t.get_text() for t in length_ax.texts] == ["perc"]
+    assert list(resume.get_xdata()) == [1.2, 1.2]  # the first iteration after the resume
+    assert resume.get_linestyle() == ":" and boundary.get_linestyle() == "--"
+    assert [t.get_text() for t in length_ax.texts] == ["perc", "resume"]
     group_lines = [ln.get_label() for ln in return_ax.lines if not ln.get_label().startswith("_")]
     assert group_lines == ["perception", "regularization", "tracking"]
     rate_ax = axes[2]

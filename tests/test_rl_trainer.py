@@ -58,6 +58,10 @@ def test_resume_gives_the_same_next_update(tmp_path):
     records = read_metrics(tmp_path / "resumed" / "metrics.jsonl")
     assert [r["iteration"] for r in records] == [1, 2, 3]
     assert records[-1]["env_steps"] == 3 * 16 * 8
+    # only the first record after the resume is tagged (its episodes all started fresh)
+    assert [r.get("run/resumed") for r in records] == [None, None, 1]
+    resumed.train(1)
+    assert read_metrics(tmp_path / "resumed" / "metrics.jsonl")[-1].get("run/resumed") is None
 
 
 def test_metrics_have_fixed_names_and_curve_is_drawn(tmp_path):

@@ -17,6 +17,11 @@ file holds the old records followed by repeated ones. Whenever the iteration num
 increase, the earlier records with iteration >= the new one are dropped: the last record of each
 iteration is kept and only the resumed timeline counts for time.
 
+The first record after each resume carries ``run/resumed`` (the trainer's tag): every env
+started a fresh episode there, so its episode statistics count only the short episodes that
+ended within that iteration. Such rows have ``resumed`` = 1 in the CSV and a dotted line in the
+figure.
+
 Panels: episode length in seconds (``episode/length_mean`` control steps x 0.02 s), return per
 reward group, timeout and failure rate (shares of the episodes ended in an iteration; the rest
 reached their clip's end), curriculum terrain level. ``None``/NaN values are gaps. Env steps
@@ -47,6 +52,7 @@ BASE_COLUMNS = (
     "timeout_rate",
     "failure_rate",
     "terrain_level",
+    "resumed",
 )
 PANELS = (  # (title, CSV columns; None: the return columns)
     ("episode length (s)", ("episode_length_s",)),
@@ -128,6 +134,7 @@ def curve_rows(
                 "timeout_rate": _number(r.get("episode/timeout_rate")),
                 "failure_rate": _number(r.get("episode/failure_rate")),
                 "terrain_level": _number(r.get("curriculum/terrain_level_mean")),
+                "resumed": 1 if r.get("run/resumed") else None,
             }
             for key, value in r.items():
                 if key.startswith(RETURN_PREFIX):
@@ -178,6 +185,7 @@ def plot_curves(rows: Sequence[dict[str, Any]], png: str | Path | None = None):
         if i > 0 and row["stage"] != rows[i - 1]["stage"]:
             boundaries.append((last_x, row["stage"]))
         last_x = last_x if math.isnan(x[i]) else x[i]
+    resumes = [x[i] for i, row in enumerate(rows) if row.get("resumed") and not math.isnan(x[i])]
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True, constrained_layout=True)
     for ax, (title, names) in zip(axes.flat, PANELS, strict=True):
         legend = names is None or len(names) > 1
@@ -194,6 +202,17 @@ def plot_curves(rows: Sequence[dict[str, Any]], png: str | Path | None = None):
                 xytext=(3, -12),
                 textcoords="offset points",
                 fontsize=8,
+                color="gray",
+            )
+        for rx in resumes:
+            ax.axvline(rx, color="gray", linestyle=":", linewidth=1)
+            ax.annotate(
+                "resume",
+                (rx, 0),
+                xycoords=("data", "axes fraction"),
+                xytext=(3, 3),
+                textcoords="offset points",
+                fontsize=7,
                 color="gray",
             )
         ax.set_title(title)

@@ -194,6 +194,7 @@ class Trainer:
         self._collector: Collector | None = None
         self._pending_rng: dict | None = None
         self._resumed = False
+        self._mark_resume = False  # tag the first record after a resume (``run/resumed``)
         self._wandb_id: str | None = None
         self._stop_requested = False
         self.logger: MetricsLogger | None = None
@@ -313,6 +314,7 @@ class Trainer:
         # its fresh seed + r stream.
         self._pending_rng = rank_state["rng"] if len(ranks) == self.dist.world_size else None
         self._resumed = True
+        self._mark_resume = True
 
     def warm_start(
         self,
@@ -499,6 +501,11 @@ class Trainer:
         try:
             while self.iteration < stop_at:
                 record = self.iterate()
+                if self._mark_resume:
+                    # every env started a fresh episode, so this iteration's episode statistics
+                    # count only the (short) episodes that ended within it; curves mark it
+                    record["run/resumed"] = 1
+                    self._mark_resume = False
                 if self.logger is not None:
                     self.logger.log(record)
                 bar.update(1)
