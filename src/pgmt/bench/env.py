@@ -12,7 +12,9 @@ more than the raw side's: fallen robots make more contacts); ``wrapped_ratio`` =
 env's own ``sim.step`` time + the raw side's read-out time): the env against the raw physics of
 its own worlds' states.
 ``--profile STEPS`` adds `pgmt.bench.profile`'s summary of that many env steps (on CUDA: device
-busy time against wall time, and the kernels that take it).
+busy time against wall time, and the kernels that take it). ``--count-ops STEPS`` adds
+`pgmt.bench.opcount`'s count of the torch ops a step dispatches; with ``--sync-free`` the CPU
+env takes the CUDA path, so the count is the CUDA step's without a GPU.
 By default both sides run single-threaded (``--nthread 1``, one torch thread), so CPU time and
 wall time measure the same work; ``--nthread 0`` uses every core for the physics.
 """
@@ -51,6 +53,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also profile this many env steps (pgmt.bench.profile: CUDA "
                         "kernel time against wall time, or CPU ops)")  # fmt: skip
     parser.add_argument("--trace", help="with --profile: write a Chrome trace to this file")
+    parser.add_argument("--count-ops", type=int, default=0, metavar="STEPS",
+                        help="also count the torch ops of this many env steps, by segment and "
+                        "source (pgmt.bench.opcount; on CUDA needs --no-cuda-graphs)")  # fmt: skip
+    parser.add_argument("--sync-free", action="store_true",
+                        help="CPU: run the env on the CUDA code path (masks over all envs, "
+                        "env.sync_free) for the timing and the op count")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -254,6 +262,8 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
                                  cuda_graphs=args.cuda_graphs,
                                  nthread=args.nthread, terrain=terrain,
                                  compile_=args.compile)  # fmt: skip
+    if args.sync_free:
+        env.sync_free = True  # the CUDA code path (on CUDA it already is)
     t = time_env_and_raw(env, raw, steps=args.steps, repeats=args.repeats, warmup=args.warmup,
                          gain_scale=args.gain_scale)  # fmt: skip
     te, tr, we, wr = t["env_s"], t["raw_s"], t["env_wall_s"], t["raw_wall_s"]
@@ -261,6 +271,10 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
     profiled = {}
     if args.profile:
         profiled["profile"] = profile_env(env, args.profile, args.trace)
+    if args.count_ops:
+        from pgmt.bench.opcount import count_env_ops
+
+        profiled["op_count"] = count_env_ops(env, args.count_ops)
     return {
         "benchmark": "env",
         "backend": args.backend,
@@ -274,6 +288,7 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
         "cuda_graphs": args.cuda_graphs and env.device.type == "cuda",
         "motions": args.motions,
         "compile": args.compile,
+        "sync_free": env.sync_free,
         "env_steps_per_s": n * args.steps / te,
         "sim_env_steps_per_s": n * args.steps / tr,
         "ratio": te / tr,
@@ -316,19 +331,28 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit(f"--profile={args.profile} must be >= 0 (0: no profile)")
     if args.trace and not args.profile:
         raise SystemExit("--trace needs --profile STEPS")
+    if args.count_ops < 0:
+        raise SystemExit(f"--count-ops={args.count_ops} must be >= 0 (0: no count)")
+    if args.count_ops and args.device == "cuda" and args.cuda_graphs:
+        raise SystemExit("--count-ops counts dispatched ops, and CUDA graph replays dispatch "
+                         "none: add --no-cuda-graphs")  # fmt: skip
     result = measure(args)
     if args.json:
         print(json.dumps(result))
     else:
+        from pgmt.bench.opcount import format_op_count
         from pgmt.bench.profile import format_profile
 
         profiled = result.pop("profile", None)
+        op_count = result.pop("op_count", None)
         width = max(len(k) for k in result)
         for k, v in result.items():
             text = f"{v:,.3f}" if isinstance(v, float) else str(v)
             print(f"{k:<{width}}  {text}")
         if profiled is not None:
             print("\nprofile of the env step\n" + format_profile(profiled), end="")
+        if op_count is not None:
+            print("\ntorch ops of the env step\n" + format_op_count(op_count), end="")
     return 0
 
 

@@ -4,7 +4,11 @@ On CUDA the summary says whether the step is bound by the device or by the host.
 busy time (the summed durations of its kernels, warp's and those replayed from CUDA graphs
 included) is compared with the wall time of steps that are not synchronised one by one. A busy
 fraction near 1 means the device is the limit; a low one means the host (Python, launches)
-leaves the device idle. On the CPU the summary lists the ops by their own CPU time.
+leaves the device idle, or that kernels went unrecorded. mujoco-warp runs its solver
+iterations in a conditional graph node, and on an H100 the trace of an env step at 8192 worlds
+had ~5 ms of holes inside its ~15 ms of physics, most likely those unrecorded iterations
+(`benchmarks/RESULTS.md`). With the mjwarp physics in the step, take the busy time as a lower
+bound. On the CPU the summary lists the ops by their own CPU time.
 """
 
 from __future__ import annotations
