@@ -309,11 +309,8 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
     }
 
 
-def profile_env(env, steps: int, trace: str | None = None) -> dict[str, object]:
-    """`pgmt.bench.profile.profile_steps` over ``steps`` env steps (zero actions, after a
-    reset of every env)."""
-    from pgmt.bench.profile import profile_steps
-
+def zero_action_stepper(env):
+    """Resets every env; returns ``step()``, one ``step_and_maybe_reset`` with zero actions."""
     carry = {"td": env.reset()}
     action = torch.zeros(env.batch_size[0], 29, device=env.device)
 
@@ -321,7 +318,14 @@ def profile_env(env, steps: int, trace: str | None = None) -> dict[str, object]:
         carry["td"]["action"] = action
         _, carry["td"] = env.step_and_maybe_reset(carry["td"])
 
-    return profile_steps(step, steps, env.device, trace=trace)
+    return step
+
+
+def profile_env(env, steps: int, trace: str | None = None) -> dict[str, object]:
+    """`pgmt.bench.profile.profile_steps` over ``steps`` env steps (`zero_action_stepper`)."""
+    from pgmt.bench.profile import profile_steps
+
+    return profile_steps(zero_action_stepper(env), steps, env.device, trace=trace)
 
 
 def run(args: argparse.Namespace) -> int:

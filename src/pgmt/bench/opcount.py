@@ -17,7 +17,6 @@ from collections import Counter
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-import torch
 from torch.utils._python_dispatch import TorchDispatchMode
 
 import pgmt
@@ -110,16 +109,11 @@ def count_ops(step: Callable[[], None], steps: int, counter: OpCounter) -> dict[
 
 
 def count_env_ops(env, steps: int) -> dict[str, object]:
-    """`count_ops` over ``steps`` env steps (zero actions, after one uncounted step), the
-    sync-free path's segments and the sim's step and reset labelled."""
-    td = env.reset()
-    action = torch.zeros(env.batch_size[0], 29, device=env.device)
-    carry = {"td": td}
+    """`count_ops` over ``steps`` env steps (`pgmt.bench.env.zero_action_stepper`, after one
+    uncounted step), the sync-free path's segments and the sim's step and reset labelled."""
+    from pgmt.bench.env import zero_action_stepper
 
-    def step() -> None:
-        carry["td"]["action"] = action
-        _, carry["td"] = env.step_and_maybe_reset(carry["td"])
-
+    step = zero_action_stepper(env)
     step()  # anything lazy (compilation, capture) happens before the count
     counter = OpCounter()
     with counter.labelled(env, ENV_SEGMENTS), counter.labelled(env.sim, SIM_SEGMENTS):
