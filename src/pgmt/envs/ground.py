@@ -26,6 +26,12 @@ class GroundGrid:
         self._patch_offsets: dict[tuple[float, float], Tensor] = {}
         self.resolution = float(resolution_m)
         self._flat = self.heights.reshape(-1)
+        h, w = self.heights.shape
+        # grid-index bounds (x, y) and the flat offsets of a cell's corners 00, 01, 10, 11
+        self._max_f = torch.tensor([w - 1.0, h - 1.0], device=device)
+        self._max_i = torch.tensor([w - 2.0, h - 2.0], device=device)
+        self._zero = torch.zeros(2, device=device)
+        self._corners = torch.tensor([0, 1, w, w + 1], device=device)
 
     @classmethod
     def from_terrain(cls, terrain, device: torch.device | str) -> GroundGrid:
@@ -33,19 +39,19 @@ class GroundGrid:
         return cls(terrain.heights, terrain.origin_xy_w, terrain.resolution_m, device)
 
     def height_at(self, xy_w: Tensor) -> Tensor:
-        """Heights ``[...]`` (m) at world points ``xy_w [..., 2]``."""
-        h, w = self.heights.shape
-        f = (xy_w - self.origin) / self.resolution
-        fx = f[..., 0].clamp(0.0, w - 1)
-        fy = f[..., 1].clamp(0.0, h - 1)
-        ix = fx.floor().clamp(max=w - 2)
-        iy = fy.floor().clamp(max=h - 2)
-        tx, ty = fx - ix, fy - iy
-        i00 = (iy * w + ix).long()
-        g = self._flat
-        h00, h01 = g[i00], g[i00 + 1]
-        h10, h11 = g[i00 + w], g[i00 + w + 1]
-        return (h00 * (1 - tx) + h01 * tx) * (1 - ty) + (h10 * (1 - tx) + h11 * tx) * ty
+        """Heights ``[...]`` (m) at world points ``xy_w [..., 2]``.
+
+        Written in few ops (~13, each a kernel on CUDA, where the env calls this several times a
+        step): one clamp per bound for x and y together, one gather of the four corners, two
+        lerps."""
+        w = self.heights.shape[1]
+        f = ((xy_w - self.origin) / self.resolution).clamp(self._zero, self._max_f)  # grid units
+        i = f.floor().clamp(max=self._max_i)  # the cell's lower corner (x, y)
+        t = f - i  # position inside the cell (x, y) in [0, 1]
+        i00 = (i[..., 1] * w + i[..., 0]).long()
+        corners = self._flat[i00.unsqueeze(-1) + self._corners]  # [..., 4]: 00, 01, 10, 11
+        rows = torch.lerp(corners[..., 0::2], corners[..., 1::2], t[..., :1])  # along x: [..., 2]
+        return torch.lerp(rows[..., 0], rows[..., 1], t[..., 1])  # along y
 
     def spread_at(self, xy_w: Tensor, yaw: Tensor, half_extent: tuple[float, float]) -> Tensor:
         """max − min height (m) over a yaw-aligned foot patch (centre and 4 corners) ``[...]``.
