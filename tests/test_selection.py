@@ -31,6 +31,28 @@ def test_take_and_put_agree_between_forms():
     assert torch.all(by_mask[MASK] == 0) and torch.equal(by_mask[~MASK], buf[~MASK])
 
 
+def test_mask_put_writes_in_place_and_broadcasts_like_indices():
+    """A mask write keeps the buffer (the CUDA graphs hold its address), takes Python scalars of
+    the buffer's kind, and broadcasts the mask over trailing dims as indices select rows."""
+    counts = torch.arange(N, dtype=torch.long)
+    for sel in (IDS, MASK):
+        out = counts.clone()
+        ptr = out.data_ptr()
+        put(out, sel, take(torch.full((N,), 7), sel))
+        assert out.data_ptr() == ptr and out.dtype == torch.long
+        assert out[IDS].tolist() == [7, 7, 7] and torch.equal(out[~MASK], counts[~MASK])
+        put(out, sel, -1)
+        assert out[IDS].tolist() == [-1, -1, -1] and torch.equal(out[~MASK], counts[~MASK])
+    buf = torch.zeros(N, 2, 3)
+    value = torch.arange(N * 6, dtype=torch.float32).reshape(N, 2, 3)
+    by_ids, by_mask = buf.clone(), buf.clone()
+    put(by_ids, IDS, value[IDS])
+    put(by_mask, MASK, value)
+    assert torch.equal(by_ids, by_mask) and torch.equal(by_mask[IDS], value[IDS])
+    put(by_mask, MASK, 0.5)
+    assert torch.all(by_mask[IDS] == 0.5) and torch.all(by_mask[~MASK] == 0)
+
+
 def _curriculum() -> TerrainCurriculum:
     return TerrainCurriculum(small_terrain(), CurriculumConfig(reroll_at_max=False), N, "cpu", 3)
 

@@ -29,9 +29,15 @@ def take(buf: Tensor, sel: Tensor) -> Tensor:
 
 
 def put(buf: Tensor, sel: Tensor, value: Tensor | float) -> None:
-    """Write ``value`` (rows of `take`, or a scalar) into the selected rows of ``buf`` in place."""
-    if is_mask(sel):
-        shape = (-1,) + (1,) * (buf.dim() - 1)
-        buf.copy_(buf.where(~sel.view(shape), value))
-    else:
+    """Write ``value`` (rows of `take`, or a scalar) into the selected rows of ``buf`` in place.
+
+    A mask write is one op (a kernel on CUDA, where the env does dozens a step): a masked fill
+    for a scalar, else ``torch.where`` into ``buf`` itself."""
+    if not is_mask(sel):
         buf[sel] = value
+        return
+    mask = sel.view((-1,) + (1,) * (buf.dim() - 1))
+    if not isinstance(value, Tensor):
+        buf.masked_fill_(mask, value)
+        return
+    torch.where(mask, value, buf, out=buf)

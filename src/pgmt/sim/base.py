@@ -322,7 +322,7 @@ class BatchedSim(ABC):
         if env_ids.dtype == torch.bool:
             rows = field.clone()
             fill(rows)
-            field.copy_(torch.where(env_ids.view(-1, *([1] * (field.dim() - 1))), rows, field))
+            torch.where(env_ids.view(-1, *([1] * (field.dim() - 1))), rows, field, out=field)
         else:
             rows = field[env_ids]
             fill(rows)
