@@ -38,9 +38,10 @@ SIM_SEGMENTS = (("sim.step", "step"), ("sim.reset", "reset"))
 
 
 class OpCounter(TorchDispatchMode):
-    """Counts dispatched ops by (segment, source): ``segment`` is whatever `segment` says when
-    the op runs, ``source`` the innermost calling function in a file under ``root``
-    (``module.function``, or ``"?"`` if none)."""
+    """Counts dispatched ops by (segment, source): ``segment`` is the label of the innermost
+    method wrapped by `labelled` that is running (``"other"`` outside them all), ``source``
+    the innermost calling function in a file under ``root`` (``module.function``, or ``"?"``
+    if none)."""
 
     def __init__(self, root: str = PACKAGE_DIR) -> None:
         super().__init__()

@@ -41,7 +41,7 @@ class GroundGrid:
     def height_at(self, xy_w: Tensor) -> Tensor:
         """Heights ``[...]`` (m) at world points ``xy_w [..., 2]``.
 
-        Written in few ops (~13, each a kernel on CUDA, where the env calls this several times a
+        Written in few ops (14, each a kernel on CUDA, where the env calls this several times a
         step): one clamp per bound for x and y together, one gather of the four corners, two
         lerps."""
         w = self.heights.shape[1]
