@@ -68,8 +68,12 @@ def test_sync_free_env_counts_its_segments(capsys):
     env.sync_free = True
     sync_free = count_env_ops(env, steps=2)
     segments = sync_free["by_segment"]
-    assert sum(segments.values()) == sync_free["ops_per_step"]
-    assert sum(sync_free["by_source"].values()) == sync_free["ops_per_step"]
+    # the labels only sort the ops: a plain count of the same steps finds as many
+    step = bench_env.zero_action_stepper(env)
+    step()
+    plain = count_ops(step, steps=2, counter=OpCounter())
+    assert plain["ops_per_step"] == sync_free["ops_per_step"] > 0
+    assert plain["by_segment"] == {"other": sync_free["ops_per_step"]}
     # the masked step starts (and discards) episodes for every env on every step
     assert {"pre", "post", "observe", "post/start_episodes"} <= set(segments)
     assert segments["post/start_episodes"] > 0
