@@ -81,6 +81,9 @@ def test_compiled_step_matches_eager(world, stage, sync_free):
     eager, compiled = _rollout(a, actions), _rollout(b, actions)
     assert b._compiled is not None and a._compiled is None
     assert not counters["graph_break"], dict(counters["graph_break"])
+    # one graph per compiled part, traced once: post and observe, and on the mask path the
+    # episode start (the index path starts its episodes eagerly)
+    assert counters["stats"]["unique_graphs"] == (3 if sync_free else 2), dict(counters["stats"])
     assert eager["next", "done"].sum() >= N, "the rollout should contain resets"
     assert eager["next", "terminated"].any() and eager["next", "truncated"].any()
     _assert_agree(eager, compiled)

@@ -130,6 +130,18 @@ def test_sampler_samples_inside_clips_and_is_seeded():
     assert torch.equal(ids, ids2) and torch.equal(frames, frames2)
 
 
+def test_sampler_maps_given_uniforms_to_bins_and_offsets():
+    # 7 bins of 50 frames (clip 0: bins 0-1, starts 0 and 50; clip 1: bins 2-6), uniform
+    # probabilities: u0 in [k/7, (k+1)/7) picks bin k, u1 the offset floor(50 u1) in the bin
+    s = _sampler()
+    u = torch.tensor([[0.0, 0.0], [1.5 / 7, 0.5], [2.5 / 7, 0.999], [6.5 / 7, 0.02]])
+    ids, frames = s.sample(4, u=u)
+    assert ids.tolist() == [0, 0, 1, 1]
+    assert frames.tolist() == [0, 50 + 25, 0 + 49, 200 + 1]
+    with pytest.raises(ValueError, match=r"expected \[3, 2\]"):
+        s.sample(3, u=u)
+
+
 def test_failures_raise_their_bin_with_a_uniform_floor():
     s = _sampler(floor=0.2)
     # episodes failing at clip 1, frame 120 (its bin 2 = global bin 4); others succeed

@@ -73,6 +73,26 @@ def test_spawn_is_tile_centre_plus_seeded_offset():
     np.testing.assert_array_equal(col, a.col.numpy())
 
 
+def test_given_uniforms_place_the_spawn_and_pick_the_column():
+    t = small_terrain()
+    cur = _curr(3)
+    ids = torch.arange(3)
+    u = torch.tensor([[0.0, 0.5], [0.5, 0.5], [0.999, 0.25]])
+    centre = torch.as_tensor(t.tile_center_w(cur.level.numpy(), cur.col.numpy()))
+    want = centre.float() + (2 * u - 1) * 0.5  # spawn_offset_m = 0.5
+    torch.testing.assert_close(cur.spawn_xy_w(ids, u=u), want, rtol=0, atol=1e-6)
+    with pytest.raises(ValueError, match=r"expected \[3, 2\]"):
+        cur.spawn_xy_w(ids, u=u[:, :1])
+    # make_compatible's second uniform picks the column: u in [k/n, (k+1)/n) -> k-th column
+    stairs = t.family_columns("stairs")
+    cur.family[:] = F["stairs"]
+    allow_all = torch.full((3, len(FAMILIES)), 9)
+    u = torch.tensor([[0.3, 0.0], [0.3, 0.99], [0.3, 0.49]])
+    cur.make_compatible(ids, allow_all, u=u)
+    want_cols = [stairs[int(x * len(stairs))] for x in u[:, 1].tolist()]
+    assert cur.col.tolist() == want_cols and len(set(want_cols)) == 2
+
+
 def test_compatibility_rule_table():
     cur = _curr(4)
     table = cur.max_level_table(["ground", "dynamic", "locomotion"])

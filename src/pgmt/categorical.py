@@ -1,6 +1,8 @@
 """Categorical draws by inverse CDF: one uniform per draw, no host read, graph-capturable.
 
-(``torch.multinomial`` validates its weights, which may read them back on the host.)
+(``torch.multinomial`` validates its weights, which may read them back on the host.) The
+uniforms are the caller's, so a ``torch.compile``-d caller can draw them outside its graph
+(dynamo does not trace generator arguments).
 """
 
 from __future__ import annotations
@@ -9,8 +11,9 @@ import torch
 from torch import Tensor
 
 
-def draw(weights: Tensor, num: int, generator: torch.Generator | None = None) -> Tensor:
-    """``num`` category indices (long) for non-negative ``weights``.
+def draw(weights: Tensor, u: Tensor) -> Tensor:
+    """One category index (long) per uniform of ``u [num]`` (in [0, 1)), for non-negative
+    ``weights``.
 
     ``weights [K]``: ``num`` independent draws from one distribution -> ``[num]``.
     ``weights [num, K]``: one draw per row -> ``[num]``. Rows must not sum to zero (callers
@@ -18,7 +21,6 @@ def draw(weights: Tensor, num: int, generator: torch.Generator | None = None) ->
     """
     cdf = torch.cumsum(weights, dim=-1)
     total = cdf[..., -1:]
-    u = torch.rand(num, device=weights.device, generator=generator)
     if weights.dim() == 1:
         idx = torch.searchsorted(cdf, u * total, right=True)
     else:

@@ -229,8 +229,9 @@ class EnvConfig:
     ``tests/test_envs_gpu.py``."""
     compile: bool = False
     """``torch.compile`` (inductor, static shapes, inductor's CUDA graphs off) the step's
-    rewards, terminations and observations, fusing their hundreds of small ops; resets, pushes
-    and the simulator stay eager. On CUDA the compiled kernels run inside the env's own CUDA
+    rewards, terminations and observations, and on the mask path (``sync_free``, the CUDA
+    default) the start of new episodes, fusing their hundreds of small ops; pushes, the
+    generator draws and the simulator stay eager. On CUDA the compiled kernels run inside the env's own CUDA
     graphs (``cuda_graphs``). The first step compiles (~20-40 s on 2 CPU cores, less with a
     warm inductor cache); values agree with the eager step to float rounding (~1e-6), done
     flags exactly unless a value lies within rounding of a threshold. CPU, 64 worlds: the env

@@ -223,7 +223,11 @@ class TrackingEnv(EnvBase):
         self.prev_ref_ee_vel = torch.zeros(n, e, 3, **f32)
         self.prev_contact = torch.zeros(n, nf, dtype=torch.bool, device=device)
         self.phase_time = torch.zeros(n, nf, **f32)
-        self.relax_shift: dict[str, Tensor] = {}
+        self.relax_shift: dict[str, Tensor] = {}  # name -> [N, E], rewritten at episode starts
+        if self.relaxation is not None:
+            zero = torch.zeros(n, **lg)
+            self.relax_shift = {k: torch.zeros_like(v)
+                                for k, v in self.relaxation.shifts(zero, zero).items()}  # fmt: skip
         self._bias67 = torch.zeros(n, 67, **f32)  # encoder bias placed on the joint_pos part
         self._episode_block = torch.zeros(n, len(TERRAIN_FAMILIES) + 3, **f32)
         self.history = ob.HistoryBuffer(n, cfg.history_len, ob.PROPRIO_DIM, device)
@@ -433,7 +437,7 @@ class TrackingEnv(EnvBase):
         if self.sync_free:
             return self._step_sync_free(action)
         self.sim.step(self._pre_physics(action))
-        if self.cfg.compile:  # rewards and observations compiled, resets eager
+        if self.cfg.compile:  # rewards and observations compiled, resets (indices) eager
             reward, terminated, truncated, done = self._post_outputs(action)
             if bool(done.any()):
                 self._record_finished(done, terminated, truncated)
@@ -464,10 +468,12 @@ class TrackingEnv(EnvBase):
 
     def _compile_parts(self) -> dict:
         """``torch.compile`` (inductor, static shapes) of `_post_physics` and `_observations`
-        with their state read; the simulator, resets and pushes stay outside. Inductor's own
+        with their state read, and of `_start_from_uniforms` (called on masks only: one
+        shape); the simulator, the generator draws and pushes stay outside. Inductor's own
         CUDA graphs stay off: the env captures the compiled kernels in its segment graphs."""
         opts = dict(backend="inductor", dynamic=False, options={"triton.cudagraphs": False})
         return {"post": torch.compile(self._post_traced, **opts),
+                "start": torch.compile(self._start_from_uniforms, **opts),
                 "observe": torch.compile(self._observe_traced, **opts)}  # fmt: skip
 
     def _compiled_part(self, name: str):
@@ -842,7 +848,23 @@ class TrackingEnv(EnvBase):
     def _start_episodes(self, sel: Tensor) -> tuple[Tensor, Tensor]:
         """Draw the new episodes of selection ``sel`` (`pgmt.selection`): clip, start, tile,
         randomised dynamics (written to the sim); returns their first state ``(qpos, qvel)``
-        for `BatchedSim.reset`."""
+        for `BatchedSim.reset`. The generator draws happen here; the rest is
+        `_start_from_uniforms`, compiled with ``cfg.compile`` on the mask path (static
+        shapes)."""
+        m = rows(sel)
+        u_env = torch.rand(m, 2, generator=self._gen, device=self.device)  # clip, start frame
+        u_tile = None
+        if self.curriculum is not None:  # family redraw, column, spawn offset x and y
+            u_tile = torch.rand(m, 4, generator=self.curriculum._gen, device=self.device)
+        if self.cfg.compile and is_mask(sel):
+            return self._compiled_part("start")(sel, u_env, u_tile)
+        return self._start_from_uniforms(sel, u_env, u_tile)
+
+    def _start_from_uniforms(
+        self, sel: Tensor, u_env: Tensor, u_tile: Tensor | None
+    ) -> tuple[Tensor, Tensor]:
+        """`_start_episodes` given its uniforms ``u_env [·, 2]`` (the env's generator) and
+        ``u_tile [·, 4]`` (the curriculum's, with one)."""
         ids = self._all_ids if is_mask(sel) else sel
         m = rows(sel)
         cfg, dev = self.cfg, self.device
@@ -860,11 +882,11 @@ class TrackingEnv(EnvBase):
 
         # clip and start frame
         if self.sampler is not None:
-            clip, start = self.sampler.sample(m, generator=self._gen)
-        else:
-            clip = torch.randint(0, self.motions.num_clips, (m,), generator=self._gen, device=dev)
-            u = torch.rand(m, generator=self._gen, device=dev)
-            start = (u * self.motions.num_frames[clip].to(torch.float32)).long()
+            clip, start = self.sampler.sample(m, u=u_env)
+        else:  # uniform over clips, then over the clip's frames
+            num_clips = self.motions.num_clips
+            clip = (u_env[:, 0] * num_clips).long().clamp_max(num_clips - 1)
+            start = (u_env[:, 1] * self.motions.num_frames[clip].to(torch.float32)).long()
         clip = torch.where(has_spec, pending[:, 0], clip.to(dev).long())
         last = self.motions.num_frames[clip] - 1
         start = torch.minimum(torch.where(has_spec, pending[:, 1], start.to(dev).long()), last)
@@ -881,8 +903,8 @@ class TrackingEnv(EnvBase):
             if self.curriculum is not None:
                 if self._compat_table is not None:  # behaviour-terrain rule by motion tag
                     compat = self._compat_table[self.motions.tag_ids[clip]]
-                    self.curriculum.make_compatible(sel, compat)
-                spawn_xy = self.curriculum.spawn_xy_w(sel).to(dev, torch.float32)
+                    self.curriculum.make_compatible(sel, compat, u=u_tile[:, :2])
+                spawn_xy = self.curriculum.spawn_xy_w(sel, u=u_tile[:, 2:]).to(dev, torch.float32)
                 family = take(self.curriculum.family, sel).to(dev).long()
                 level = take(self.curriculum.level, sel).to(dev).long()
             spec_tile = has_spec & (pending[:, 4] != _NO_SPEC)
@@ -897,10 +919,7 @@ class TrackingEnv(EnvBase):
         if self.inject:
             put(self.term_delay, sel, tm.termination_delay(level, cfg.terminations))
             for name, shift in self.relaxation.shifts(self.family, self.level).items():
-                if name in self.relax_shift:
-                    self.relax_shift[name].copy_(shift)
-                else:
-                    self.relax_shift[name] = shift.clone()
+                self.relax_shift[name].copy_(shift)
         else:
             put(self.term_delay, sel, cfg.terminations.delay_base_steps)
 

@@ -90,12 +90,20 @@ class AdaptiveSampler:
         floor = self.cfg.uniform_floor
         return floor * self.uniform + (1 - floor) * fail
 
-    def sample(self, n: int, generator: torch.Generator | None = None) -> tuple[Tensor, Tensor]:
-        """Draw ``n`` start states: ``(clip_ids [n] long, start_frames [n] long)``."""
+    def sample(
+        self, n: int, generator: torch.Generator | None = None, u: Tensor | None = None
+    ) -> tuple[Tensor, Tensor]:
+        """Draw ``n`` start states: ``(clip_ids [n] long, start_frames [n] long)``.
+
+        ``u [n, 2]``: uniforms in [0, 1) to use (bin, offset in the bin) instead of drawing
+        them from ``generator`` (a compiled caller draws them outside its graph)."""
+        if u is None:
+            u = torch.rand(n, 2, device=self.device, generator=generator)
+        elif tuple(u.shape) != (n, 2):
+            raise ValueError(f"u has shape {tuple(u.shape)}, expected [{n}, 2]")
         p = self.probabilities()
-        bins = categorical.draw(p, n, generator=generator)
-        u = torch.rand(n, device=self.device, generator=generator)
-        offset = (u * self.bin_len[bins]).long().clamp_max(self.bin_len[bins] - 1)
+        bins = categorical.draw(p, u[:, 0])
+        offset = (u[:, 1] * self.bin_len[bins]).long().clamp_max(self.bin_len[bins] - 1)
         return self.bin_clip[bins], self.bin_start[bins] + offset
 
     def entropy(self) -> float:

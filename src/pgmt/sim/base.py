@@ -41,6 +41,17 @@ def concrete_device(device: str | torch.device) -> torch.device:
     return device
 
 
+BATCHED_MODEL_FIELDS: tuple[str, ...] = (
+    "geom_friction",
+    "body_mass",
+    "body_subtreemass",
+    "body_ipos",
+    "actuator_gainprm",
+    "actuator_biasprm",
+)
+"""Model fields given one value per world (the randomisation setters write them)."""
+
+
 @dataclass(frozen=True)
 class RobotLayout:
     """Indices that map `pgmt.robot` order onto one compiled scene."""
@@ -247,8 +258,7 @@ class BatchedSim(ABC):
 
     @abstractmethod
     def _model_field(self, name: str) -> Tensor:
-        """Writable per-world model field ``[N, ...]``: ``geom_friction``, ``body_mass``,
-        ``body_subtreemass``, ``body_ipos``, ``actuator_gainprm``, ``actuator_biasprm``."""
+        """Writable per-world model field ``[N, ...]``, one of `BATCHED_MODEL_FIELDS`."""
 
     def _model_changed(self) -> None:  # noqa: B027 (optional hook)
         """Called after per-world model fields were written."""
@@ -312,8 +322,11 @@ class BatchedSim(ABC):
         return env_ids
 
     def _inspect_values(self, env_ids: Tensor) -> bool:
-        """Whether value checks may read tensors on the host (not for masks, unless
-        ``check_mask_values``)."""
+        """Whether value checks may read tensors on the host: not for masks, unless
+        ``check_mask_values``, and never inside ``torch.compile``-d code (a host read would
+        break its graph; `TrackingEnv` compiles only its own draws, from checked configs)."""
+        if torch.compiler.is_compiling():
+            return False
         return env_ids.dtype != torch.bool or self.check_mask_values
 
     @staticmethod

@@ -25,20 +25,10 @@ import warp as wp
 from torch import Tensor
 
 from pgmt.selection import put
-from pgmt.sim.base import BatchedSim
+from pgmt.sim.base import BATCHED_MODEL_FIELDS, BatchedSim
 
 wp.config.quiet = True  # no banner on init
 wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)  # no per-kernel load lines
-
-BATCHED_MODEL_FIELDS: tuple[str, ...] = (
-    "geom_friction",
-    "body_mass",
-    "body_subtreemass",
-    "body_ipos",
-    "actuator_gainprm",
-    "actuator_biasprm",
-)
-"""Model fields given one value per world (the randomisation setters write them)."""
 
 
 class MjwarpSim(BatchedSim):

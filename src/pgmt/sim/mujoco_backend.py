@@ -14,7 +14,7 @@ import torch
 from mujoco import batch as mj_batch
 from torch import Tensor
 
-from pgmt.sim.base import BatchedSim
+from pgmt.sim.base import BATCHED_MODEL_FIELDS, BatchedSim
 
 _RAW_FIELDS = ("qpos", "qvel", "xpos", "xquat", "cvel", "subtree_com", "sensordata")
 
@@ -43,7 +43,11 @@ class MujocoSim(BatchedSim):
         self._qvel = self._batch.bind("qvel")  # [N, nv]
         self._ctrl = self._batch.bind("ctrl")  # [N, nu]
         self._outputs = {name: self._batch.bind(name) for name in _RAW_FIELDS[2:]}
-        self._fields: dict[str, Tensor] = {}
+        # live [N, ...] float64 views, expanded up front (a lazy expand would be a host call
+        # inside the env's compiled episode start)
+        self._fields = {
+            name: torch.from_numpy(self._batch.expand(name)) for name in BATCHED_MODEL_FIELDS
+        }
         self._batch.reset(None)  # model defaults + mj_forward, so read-outs are defined
 
     def _reset(self, env_ids: Tensor, qpos: Tensor, qvel: Tensor, ctrl: Tensor) -> None:
@@ -74,8 +78,4 @@ class MujocoSim(BatchedSim):
         return torch.from_numpy(np.array(self._outputs[name]))
 
     def _model_field(self, name: str) -> Tensor:
-        field = self._fields.get(name)
-        if field is None:
-            field = torch.from_numpy(self._batch.expand(name))  # live [N, ...] float64
-            self._fields[name] = field
-        return field
+        return self._fields[name]

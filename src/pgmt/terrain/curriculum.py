@@ -79,12 +79,21 @@ class TerrainCurriculum:
         self._pick_columns(all_ids)
 
     # --- sampling helpers -------------------------------------------------------------------
-    def _draw_family(self, m: int, weights: Tensor) -> Tensor:
-        return categorical.draw(weights, m, generator=self._gen)
+    def _uniforms(self, u: Tensor | None, shape: tuple[int, ...]) -> Tensor:
+        """``u`` (the caller's uniforms, checked for ``shape``), else fresh ones drawn from the
+        curriculum's generator."""
+        if u is None:
+            return torch.rand(shape, generator=self._gen, device=self.device)
+        if tuple(u.shape) != shape:
+            raise ValueError(f"u has shape {tuple(u.shape)}, expected {list(shape)}")
+        return u
 
-    def _pick_columns(self, sel: Tensor) -> None:
+    def _draw_family(self, m: int, weights: Tensor, u: Tensor | None = None) -> Tensor:
+        return categorical.draw(weights, self._uniforms(u, (m,)))
+
+    def _pick_columns(self, sel: Tensor, u: Tensor | None = None) -> None:
         f = take(self.family, sel)
-        u = torch.rand(rows(sel), generator=self._gen, device=self.device)
+        u = self._uniforms(u, (rows(sel),))
         k = (u * self._ncols[f]).long().clamp(max=self._ncols[f] - 1)
         put(self.col, sel, self._cols[f, k])
 
@@ -116,12 +125,12 @@ class TerrainCurriculum:
         put(self.level, sel, new.clamp(0, self.max_level))
         self._pick_columns(sel)
 
-    def spawn_xy_w(self, env_ids: Tensor) -> Tensor:
+    def spawn_xy_w(self, env_ids: Tensor, u: Tensor | None = None) -> Tensor:
         """World xy ``[·, 2]`` of the selection: tile centre + uniform offset in
-        ``[-spawn_offset_m, +]^2``."""
+        ``[-spawn_offset_m, +]^2`` (``u [·, 2]``: the uniforms, default: drawn here)."""
         sel = _selection(env_ids, self.device)
         c = self._tile_center_w[take(self.level, sel), take(self.col, sel)]
-        u = torch.rand(rows(sel), 2, generator=self._gen, device=self.device)
+        u = self._uniforms(u, (rows(sel), 2))
         return c + (2 * u - 1) * self.cfg.spawn_offset_m
 
     # --- behaviour-terrain compatibility ---------------------------------------------------------
@@ -158,11 +167,13 @@ class TerrainCurriculum:
         allowed = max_level.gather(1, take(self.family, sel)[:, None]).view(-1)
         return take(self.level, sel) <= allowed
 
-    def make_compatible(self, env_ids: Tensor, max_level: Tensor) -> None:
+    def make_compatible(self, env_ids: Tensor, max_level: Tensor, u: Tensor | None = None) -> None:
         """Move excluded envs: redraw the family among allowed ones (by proportion) if needed,
         then cap the level at the allowed maximum. ``max_level [·, F]``: rows of
         ``max_level_table`` for each selected env's motion. A row allowing nothing raises
-        ValueError for indices (a mask is never read back: `max_level_table` checked its rows)."""
+        ValueError for indices (a mask is never read back: `max_level_table` checked its rows).
+        ``u [·, 2]``: the uniforms of the family redraw and of the column (default: drawn
+        here)."""
         sel = _selection(env_ids, self.device)
         max_level = max_level.to(self.device, torch.long)
         ok_family = max_level >= 0  # [·, F]
@@ -172,13 +183,14 @@ class TerrainCurriculum:
             raise ValueError("a motion's compat rule allows no family present in the terrain")
         fam = take(self.family, sel)
         bad_family = ~ok_family.gather(1, fam[:, None]).view(-1)
+        u = self._uniforms(u, (rows(sel), 2))
         if not host_checks or bool(bad_family.any()):
-            redraw = self._draw_family(rows(sel), weights)
+            redraw = self._draw_family(rows(sel), weights, u[:, 0])
             put(self.family, sel, torch.where(bad_family, redraw, fam))
         fam = take(self.family, sel)
         cap = max_level.gather(1, fam[:, None]).view(-1)
         put(self.level, sel, torch.minimum(take(self.level, sel), cap))
-        self._pick_columns(sel)
+        self._pick_columns(sel, u[:, 1])
 
     # --- reporting and checkpoints -------------------------------------------------------------
     def stats(self) -> dict[str, float]:
