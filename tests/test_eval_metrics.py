@@ -230,8 +230,8 @@ def test_accumulator_cuda_matches_cpu():
     for device in ("cpu", "cuda"):
         acc = EpisodeMetricsAccumulator(n, horizon_steps=t, device=device)
         gen = torch.Generator().manual_seed(1)
-        for _ in range(t):
-            active = torch.rand(n, generator=gen) > 0.02
+        for step in range(t):  # every env active on its first step (a finish needs one)
+            active = (torch.rand(n, generator=gen) > 0.02) | (step == 0)
             err = torch.rand(3, n, generator=gen)
             cp = torch.rand(n, 2, generator=gen) > 0.5
             cr = torch.rand(n, 2, generator=gen) > 0.5

@@ -158,10 +158,16 @@ def draw_episode(
     )
 
 
-def push_velocity(seed: Tensor, step: Tensor, cfg: RandomizationConfig) -> Tensor:
-    """``[N, 3]`` root velocity change (m/s) of a push at episode step ``step [N]``."""
+def push_scale(cfg: RandomizationConfig, device: torch.device) -> Tensor:
+    """``[3]`` largest push velocity change per axis (m/s), for `push_velocity`."""
+    return torch.tensor((cfg.push_vel_xy, cfg.push_vel_xy, cfg.push_vel_z), device=device)
+
+
+def push_velocity(seed: Tensor, step: Tensor, scale: Tensor) -> Tensor:
+    """``[N, 3]`` root velocity change (m/s) of a push at episode step ``step [N]``, uniform in
+    ``[-scale, scale)`` per axis (``scale [3]``: `push_scale`, built once: a host-to-device
+    copy inside a step would synchronise)."""
     u = counter_uniform(seed, step, PURPOSE["push_vel"], 3)
-    scale = _constant((cfg.push_vel_xy, cfg.push_vel_xy, cfg.push_vel_z), seed.device)
     return symmetric(u, 1.0) * scale
 
 

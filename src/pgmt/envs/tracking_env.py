@@ -218,6 +218,7 @@ class TrackingEnv(EnvBase):
         self.encoder_bias = torch.zeros(n, j, **f32)
         self.friction = torch.ones(n, **f32)
         self.push_interval = torch.full((n,), 1 << 30, **lg)
+        self._push_scale = rnd.push_scale(cfg.randomization, device)  # [3] m/s
         self.prev_anchor_lin_vel = torch.zeros(n, 3, **f32)
         self.prev_ee_vel = torch.zeros(n, e, 3, **f32)
         self.prev_ref_ee_vel = torch.zeros(n, e, 3, **f32)
@@ -727,7 +728,7 @@ class TrackingEnv(EnvBase):
         interval; applied to the state this step's physics starts from."""
         push = (step % self.push_interval) == 0
         if self.sync_free:  # every world rewritten (unpushed ones unchanged); the step follows
-            dv = rnd.push_velocity(self.episode_seed, step, self.cfg.randomization)
+            dv = rnd.push_velocity(self.episode_seed, step, self._push_scale)
             qvel = self.sim.qvel.clone()
             qvel[:, :3] += dv * push.unsqueeze(-1)
             self.sim.set_qvel(push, qvel, refresh=False)
@@ -735,7 +736,7 @@ class TrackingEnv(EnvBase):
         if not bool(push.any()):
             return
         ids = push.nonzero().squeeze(-1)
-        dv = rnd.push_velocity(self.episode_seed[ids], step[ids], self.cfg.randomization)
+        dv = rnd.push_velocity(self.episode_seed[ids], step[ids], self._push_scale)
         qvel = self.sim.qvel[ids].clone()
         qvel[:, :3] += dv
         self.sim.set_qvel(ids, qvel, refresh=False)
