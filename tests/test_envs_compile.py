@@ -16,6 +16,7 @@ from torch._dynamo.utils import counters
 
 from pgmt import robot
 from pgmt.envs import EnvConfig, RandomizationConfig, TrackingEnv
+from pgmt.envs import randomization as rnd
 from pgmt.envs.config import TerminationConfig
 from pgmt.envs.recovery import RecoveryPool
 from pgmt.sim import default_state
@@ -77,8 +78,10 @@ def test_compiled_step_matches_eager(world, stage, sync_free):
     gen = torch.Generator().manual_seed(1)
     actions = 0.6 * torch.randn(STEPS, N, robot.NUM_JOINTS, generator=gen)
     counters.clear()
+    rnd._INDEX_HASH.clear()  # as in a fresh process: the compiled code must not need them
+    rnd._CONSTANTS.clear()
     a, b = (_env(world, stage, sync_free, compile_=flag, seed=0) for flag in (False, True))
-    eager, compiled = _rollout(a, actions), _rollout(b, actions)
+    compiled, eager = _rollout(b, actions), _rollout(a, actions)  # compiled first: cold caches
     assert b._compiled is not None and a._compiled is None
     assert not counters["graph_break"], dict(counters["graph_break"])
     # one graph per compiled part, traced once: post and observe, and on the mask path the

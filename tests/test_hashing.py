@@ -2,7 +2,7 @@
 
 import torch
 
-from pgmt.hashing import hash32, hash32_, uniform, uniform_open
+from pgmt.hashing import hash32, hash32_, hash32_int, uniform, uniform_open
 
 
 def _lowbias32(x: int) -> int:
@@ -17,6 +17,11 @@ def _lowbias32(x: int) -> int:
 def test_hash32_matches_python_big_integers():
     xs = [0, 1, 2, 12345, 0x7FFFFFFF, 0x80000000, 0xFFFFFFFF, 0xDEADBEEF, 2**40 + 7]
     assert hash32(torch.tensor(xs, dtype=torch.long)).tolist() == [_lowbias32(x) for x in xs]
+
+
+def test_hash32_int_is_hash32_of_one_value():
+    xs = [0, 1, 12345, 0x7FFFFFFF, 0x80000000, 0xFFFFFFFF, 0xDEADBEEF, 2**40 + 7, 0x9E3779B1 * 9]
+    assert [hash32_int(x) for x in xs] == hash32(torch.tensor(xs, dtype=torch.long)).tolist()
 
 
 def test_hash32_leaves_its_input_and_hash32_inplace_agrees():

@@ -49,6 +49,17 @@ def hash32_(x: Tensor) -> Tensor:
     return x.bitwise_xor_(x >> 16)
 
 
+def hash32_int(x: int) -> int:
+    """`hash32` of one Python int (its low 32 bits), in Python arithmetic: no tensor, so
+    compiled callers fold it into a constant."""
+    x &= M32
+    x ^= x >> 16
+    x = (x * _C1) & M32
+    x ^= x >> 15
+    x = (x * _C2) & M32
+    return x ^ (x >> 16)
+
+
 def uniform(h: Tensor) -> Tensor:
     """Float32 uniforms in [0, 1) (24-bit resolution) from 32-bit hashes."""
     return (h >> 8).to(torch.float32) * (1.0 / (1 << 24))

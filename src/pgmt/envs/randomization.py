@@ -14,7 +14,7 @@ from torch import Tensor
 
 from pgmt.envs.config import RandomizationConfig
 from pgmt.hashing import M32 as _M32
-from pgmt.hashing import hash32, hash32_, uniform
+from pgmt.hashing import hash32, hash32_, hash32_int, uniform
 
 PURPOSE = {
     "episode": 1,  # every per-episode draw (see draw_episode for the split)
@@ -29,24 +29,14 @@ _INDEX_HASH: dict[tuple[int, str], Tensor] = {}
 
 
 def _index_hash(num: int, device: torch.device) -> Tensor:
-    key = (num, str(device))
-    h = _INDEX_HASH.get(key)
+    """hash(index) ``[num]``, cached per (num, device); computed afresh inside compiled code
+    (where it fuses into its user, and a cache write would be a side effect to guard on)."""
+    compiling, key = torch.compiler.is_compiling(), (num, str(device))
+    h = None if compiling else _INDEX_HASH.get(key)
     if h is None:
         h = hash32(torch.arange(num, dtype=torch.long, device=device) + 0x27D4EB2F)
-        _INDEX_HASH[key] = h
-    return h
-
-
-_INT_HASH: dict[int, int] = {}
-
-
-def _int_hash(value: int) -> int:
-    """``hash32`` of one integer in [0, 2³²), as a Python int (computed once per value by
-    ``hash32`` itself on the CPU, so it is the same function)."""
-    h = _INT_HASH.get(value)
-    if h is None:
-        h = int(hash32(torch.tensor(value, dtype=torch.long)))
-        _INT_HASH[value] = h
+        if not compiling:
+            _INDEX_HASH[key] = h
     return h
 
 
@@ -59,7 +49,7 @@ def counter_hash(seed: Tensor, step: Tensor | int, purpose: int, num: int) -> Te
         raise TypeError(f"episode seeds must be int64, got {seed.dtype}")
     mix = (purpose * 0x85EBCA77 + 0x165667B1) & _M32
     if isinstance(step, int):
-        sh = _int_hash((step * 0x9E3779B1 + mix) & _M32)  # a Python int: no device op at all
+        sh = hash32_int(step * 0x9E3779B1 + mix)  # a Python int: no device op at all
     else:
         sh = hash32(step * 0x9E3779B1 + mix)
     key = hash32((seed ^ (seed >> 32)) ^ sh)  # [N]
@@ -86,13 +76,14 @@ _CONSTANTS: dict[tuple, Tensor] = {}
 
 
 def _constant(values: tuple[float, ...], device: torch.device) -> Tensor:
-    """``torch.tensor(values)`` (float32) on ``device``, built once per (values, device); callers
-    must not write to it."""
-    key = (values, str(device))
-    t = _CONSTANTS.get(key)
+    """``torch.tensor(values)`` (float32) on ``device``, built once per (values, device) (afresh
+    inside compiled code, see `_index_hash`); callers must not write to it."""
+    compiling, key = torch.compiler.is_compiling(), (values, str(device))
+    t = None if compiling else _CONSTANTS.get(key)
     if t is None:
         t = torch.tensor(values, dtype=torch.float32, device=device)
-        _CONSTANTS[key] = t
+        if not compiling:
+            _CONSTANTS[key] = t
     return t
 
 
