@@ -93,6 +93,8 @@ def test_env_bench_count_ops_option(capsys):
     assert "torch ops of the env step" in out and "| post/start_episodes |" in out
     with pytest.raises(SystemExit, match="--no-cuda-graphs"):
         bench_env.run(parser.parse_args([*args, "--count-ops", "2", "--device", "cuda"]))
+    with pytest.raises(SystemExit, match="drop --compile"):
+        bench_env.run(parser.parse_args([*args, "--count-ops", "2", "--compile"]))
     with pytest.raises(SystemExit, match="--count-ops=-1"):
         bench_env.run(parser.parse_args([*args, "--count-ops", "-1"]))
 

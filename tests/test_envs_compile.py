@@ -14,7 +14,7 @@ import pytest
 import torch
 from torch._dynamo.utils import counters
 
-from pgmt import robot
+from pgmt import robot, rotations
 from pgmt.envs import EnvConfig, RandomizationConfig, TrackingEnv
 from pgmt.envs import randomization as rnd
 from pgmt.envs.config import TerminationConfig
@@ -77,16 +77,17 @@ def _assert_agree(eager, compiled) -> None:
 def test_compiled_step_matches_eager(world, stage, sync_free):
     gen = torch.Generator().manual_seed(1)
     actions = 0.6 * torch.randn(STEPS, N, robot.NUM_JOINTS, generator=gen)
+    torch._dynamo.reset()  # no compiled code from the other cases: the graph count below
     counters.clear()
-    rnd._INDEX_HASH.clear()  # as in a fresh process: the compiled code must not need them
-    rnd._CONSTANTS.clear()
+    for cache in (rnd._INDEX_HASH, rnd._CONSTANTS, rotations._TABLES):
+        cache.clear()  # as in a fresh process: compiled code must not fill them (recompiles)
     a, b = (_env(world, stage, sync_free, compile_=flag, seed=0) for flag in (False, True))
     compiled, eager = _rollout(b, actions), _rollout(a, actions)  # compiled first: cold caches
     assert b._compiled is not None and a._compiled is None
     assert not counters["graph_break"], dict(counters["graph_break"])
-    # one graph per compiled part, traced once: post and observe, and on the mask path the
-    # episode start (the index path starts its episodes eagerly)
-    assert counters["stats"]["unique_graphs"] == (3 if sync_free else 2), dict(counters["stats"])
+    # one graph per compiled part, traced once: post and observe, and on the mask path also
+    # pre (delay, push draws), the episode start and finish (the index path does them eagerly)
+    assert counters["stats"]["unique_graphs"] == (5 if sync_free else 2), dict(counters["stats"])
     assert eager["next", "done"].sum() >= N, "the rollout should contain resets"
     assert eager["next", "terminated"].any() and eager["next", "truncated"].any()
     _assert_agree(eager, compiled)

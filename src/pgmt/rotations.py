@@ -9,6 +9,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from pgmt.memo import device_constant
+
 _EPS = 1e-9
 
 
@@ -44,29 +46,28 @@ _TABLES: dict[tuple, tuple[Tensor, ...]] = {}
 def _tables(kind: str, conj: bool, like: Tensor) -> tuple[Tensor, ...]:
     """Index and sign constants of ``kind`` (``mul``/``mat``/``yaw``) on ``like``'s device and dtype,
     built once per device and dtype (callers must not write to them)."""
-    key = (kind, conj, like.device, like.dtype)
-    out = _TABLES.get(key)
-    if out is None:
-        if kind == "yaw":  # quat_mul_yaw: (z, y, x, w) with signs (−, −, +, +)
-            out = (torch.tensor([3, 2, 1, 0], device=like.device),
-                   torch.tensor([-1.0, -1.0, 1.0, 1.0], dtype=like.dtype, device=like.device))  # fmt: skip
-        elif kind == "mul":  # terms m = 1..3 (term 0 is aw * b)
-            terms = [(m, j, sg) for m in range(1, 4) for j, sg in _MUL_TERMS[m]]
-            # conj(a) ⊗ b: a's vector part negated, i.e. terms m >= 1 flip sign
-            out = (
-                torch.tensor([j for _, j, _ in terms], device=like.device),
-                torch.tensor([-sg if conj else sg for _, _, sg in terms], dtype=like.dtype,
-                             device=like.device),
-            )  # fmt: skip
-        else:
-            out = (
-                torch.tensor([a for a, _, _ in _MAT_TERMS], device=like.device),
-                torch.tensor([b for _, b, _ in _MAT_TERMS], device=like.device),
-                torch.tensor([sg for _, _, sg in _MAT_TERMS], dtype=like.dtype, device=like.device),
-                torch.tensor([k in (0, 4, 8) for k in range(9)], device=like.device),
-            )
-        _TABLES[key] = out
-    return out
+    dev, dtype = like.device, like.dtype
+    return device_constant(_TABLES, (kind, conj, dev, dtype),
+                           lambda: _build_tables(kind, conj, dev, dtype))  # fmt: skip
+
+
+def _build_tables(kind: str, conj: bool, dev: torch.device, dtype: torch.dtype) -> tuple:
+    if kind == "yaw":  # quat_mul_yaw: (z, y, x, w) with signs (−, −, +, +)
+        return (torch.tensor([3, 2, 1, 0], device=dev),
+                torch.tensor([-1.0, -1.0, 1.0, 1.0], dtype=dtype, device=dev))  # fmt: skip
+    if kind == "mul":  # terms m = 1..3 (term 0 is aw * b)
+        terms = [(m, j, sg) for m in range(1, 4) for j, sg in _MUL_TERMS[m]]
+        # conj(a) ⊗ b: a's vector part negated, i.e. terms m >= 1 flip sign
+        return (
+            torch.tensor([j for _, j, _ in terms], device=dev),
+            torch.tensor([-sg if conj else sg for _, _, sg in terms], dtype=dtype, device=dev),
+        )
+    return (
+        torch.tensor([a for a, _, _ in _MAT_TERMS], device=dev),
+        torch.tensor([b for _, b, _ in _MAT_TERMS], device=dev),
+        torch.tensor([sg for _, _, sg in _MAT_TERMS], dtype=dtype, device=dev),
+        torch.tensor([k in (0, 4, 8) for k in range(9)], device=dev),
+    )
 
 
 def _hamilton(a: Tensor, b: Tensor, conj: bool) -> Tensor:

@@ -340,6 +340,9 @@ def run(args: argparse.Namespace) -> int:
     if args.count_ops and args.device == "cuda" and args.cuda_graphs:
         raise SystemExit("--count-ops counts dispatched ops, and CUDA graph replays dispatch "
                          "none: add --no-cuda-graphs")  # fmt: skip
+    if args.count_ops and args.compile:
+        raise SystemExit("--count-ops counts eager ops; under its dispatch mode the compiled "
+                         "parts run eagerly, so the count would not be theirs: drop --compile")  # fmt: skip
     result = measure(args)
     if args.json:
         print(json.dumps(result))

@@ -230,13 +230,15 @@ class EnvConfig:
     compile: bool = False
     """``torch.compile`` (inductor, static shapes, inductor's CUDA graphs off) the step's
     rewards, terminations and observations, and on the mask path (``sync_free``, the CUDA
-    default) the start of new episodes, fusing their hundreds of small ops; pushes, the
-    generator draws and the simulator stay eager. On CUDA the compiled kernels run inside the env's own CUDA
+    default) the actuator delay, push draws, and the start and finish of new episodes, fusing
+    their hundreds of small ops. The generator draws, the record of finished episodes and the
+    simulator stay eager. On CUDA the compiled kernels run inside the env's own CUDA
     graphs (``cuda_graphs``). The first step compiles (~20-40 s on 2 CPU cores, less with a
     warm inductor cache); values agree with the eager step to float rounding (~1e-6), done
-    flags exactly unless a value lies within rounding of a threshold. CPU, 64 worlds: the env
-    step ~10% faster (``python -m pgmt.bench env --compile``). Checked against the eager step
-    by ``tests/test_envs_compile.py``."""
+    flags exactly unless a value lies within rounding of a threshold. The env's own time per
+    step (beyond its physics) halves on an H100 at 8192 envs, and the step is 8-13% faster on
+    the CPU at 64 worlds (``python -m pgmt.bench env --compile``, ``benchmarks/RESULTS.md``).
+    Checked against the eager step by ``tests/test_envs_compile.py``."""
     rewards: RewardConfig = field(default_factory=RewardConfig)
     relaxation: RelaxationConfig = field(default_factory=RelaxationConfig)
     position_correction: PositionCorrectionConfig = field(default_factory=PositionCorrectionConfig)

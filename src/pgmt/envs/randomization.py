@@ -15,6 +15,7 @@ from torch import Tensor
 from pgmt.envs.config import RandomizationConfig
 from pgmt.hashing import M32 as _M32
 from pgmt.hashing import hash32, hash32_, hash32_int, uniform
+from pgmt.memo import device_constant
 
 PURPOSE = {
     "episode": 1,  # every per-episode draw (see draw_episode for the split)
@@ -29,15 +30,9 @@ _INDEX_HASH: dict[tuple[int, str], Tensor] = {}
 
 
 def _index_hash(num: int, device: torch.device) -> Tensor:
-    """hash(index) ``[num]``, cached per (num, device); computed afresh inside compiled code
-    (where it fuses into its user, and a cache write would be a side effect to guard on)."""
-    compiling, key = torch.compiler.is_compiling(), (num, str(device))
-    h = None if compiling else _INDEX_HASH.get(key)
-    if h is None:
-        h = hash32(torch.arange(num, dtype=torch.long, device=device) + 0x27D4EB2F)
-        if not compiling:
-            _INDEX_HASH[key] = h
-    return h
+    """hash(index) ``[num]``, once per (num, device) (`pgmt.memo.device_constant`)."""
+    return device_constant(_INDEX_HASH, (num, str(device)), lambda: hash32(
+        torch.arange(num, dtype=torch.long, device=device) + 0x27D4EB2F))  # fmt: skip
 
 
 def counter_hash(seed: Tensor, step: Tensor | int, purpose: int, num: int) -> Tensor:
@@ -76,15 +71,10 @@ _CONSTANTS: dict[tuple, Tensor] = {}
 
 
 def _constant(values: tuple[float, ...], device: torch.device) -> Tensor:
-    """``torch.tensor(values)`` (float32) on ``device``, built once per (values, device) (afresh
-    inside compiled code, see `_index_hash`); callers must not write to it."""
-    compiling, key = torch.compiler.is_compiling(), (values, str(device))
-    t = None if compiling else _CONSTANTS.get(key)
-    if t is None:
-        t = torch.tensor(values, dtype=torch.float32, device=device)
-        if not compiling:
-            _CONSTANTS[key] = t
-    return t
+    """``torch.tensor(values)`` (float32) on ``device``, once per (values, device)
+    (`pgmt.memo.device_constant`); callers must not write to it."""
+    return device_constant(_CONSTANTS, (values, str(device)),
+                           lambda: torch.tensor(values, dtype=torch.float32, device=device))  # fmt: skip
 
 
 @dataclass

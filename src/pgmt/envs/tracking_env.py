@@ -219,6 +219,8 @@ class TrackingEnv(EnvBase):
         self.friction = torch.ones(n, **f32)
         self.push_interval = torch.full((n,), 1 << 30, **lg)
         self._push_scale = rnd.push_scale(cfg.randomization, device)  # [3] m/s
+        rz = cfg.randomization
+        self._pushes = rz.enabled and rz.push_vel_xy + rz.push_vel_z > 0
         self.prev_anchor_lin_vel = torch.zeros(n, 3, **f32)
         self.prev_ee_vel = torch.zeros(n, e, 3, **f32)
         self.prev_ref_ee_vel = torch.zeros(n, e, 3, **f32)
@@ -469,12 +471,15 @@ class TrackingEnv(EnvBase):
 
     def _compile_parts(self) -> dict:
         """``torch.compile`` (inductor, static shapes) of `_post_physics` and `_observations`
-        with their state read, and of `_start_from_uniforms` (called on masks only: one
-        shape); the simulator, the generator draws and pushes stay outside. Inductor's own
-        CUDA graphs stay off: the env captures the compiled kernels in its segment graphs."""
+        with their state read, and on the mask path (one shape) of the actuator delay and push
+        draws, the episode start and finish. The simulator's own work, the generator draws and
+        the record of finished episodes stay outside. Inductor's own CUDA graphs stay off: the
+        env captures the compiled kernels in its segment graphs."""
         opts = dict(backend="inductor", dynamic=False, options={"triton.cudagraphs": False})
-        return {"post": torch.compile(self._post_traced, **opts),
+        return {"pre": torch.compile(self._pre_traced, **opts),
+                "post": torch.compile(self._post_traced, **opts),
                 "start": torch.compile(self._start_from_uniforms, **opts),
+                "finish": torch.compile(self._finish_from, **opts),
                 "observe": torch.compile(self._observe_traced, **opts)}  # fmt: skip
 
     def _compiled_part(self, name: str):
@@ -497,17 +502,24 @@ class TrackingEnv(EnvBase):
 
     def _pre_physics(self, action: Tensor) -> Tensor:
         """Actuator delay and pushes; returns the PD targets ``[N, 29]`` of this step."""
-        cfg = self.cfg
+        targets = self._delayed_targets(action)
+        if self._pushes:
+            self._push(self.step_count + 1)
+        return targets
+
+    def _delayed_targets(self, action: Tensor) -> Tensor:
+        """The PD targets ``[N, 29]`` of this step's delayed actions (pushes the action ring)."""
         # actuator delay: ring of the last D+1 actions, newest first
         self.action_ring.copy_(torch.cat((action.unsqueeze(1), self.action_ring[:, :-1]), dim=1))
         idx = self.action_delay.view(-1, 1, 1).expand(-1, 1, action.shape[-1])
         applied = self.action_ring.gather(1, idx).squeeze(1)
-        if (
-            cfg.randomization.enabled
-            and cfg.randomization.push_vel_xy + cfg.randomization.push_vel_z > 0
-        ):
-            self._push(self.step_count + 1)
         return self._default_q + self._action_scale * applied
+
+    def _pre_traced(self, action: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """What the compiled "pre" part computes (mask path): the targets, and which envs are
+        pushed with what root velocity change ``[N, 3]`` (applied to the sim outside)."""
+        push, dv = self._push_draws(self.step_count + 1)
+        return self._delayed_targets(action), push, dv
 
     def _post_physics(
         self, action: Tensor, sim: _Readouts | None = None
@@ -557,7 +569,13 @@ class TrackingEnv(EnvBase):
 
     def _segment_pre(self) -> None:
         io = self._io
-        io["targets"].copy_(self._pre_physics(io["action"]))
+        if not self.cfg.compile:
+            io["targets"].copy_(self._pre_physics(io["action"]))
+            return
+        targets, push, dv = self._compiled_part("pre")(io["action"])
+        if self._pushes:
+            self._apply_push(push, dv)
+        io["targets"].copy_(targets)
 
     def _segment_post(self) -> None:
         io = self._io
@@ -726,13 +744,10 @@ class TrackingEnv(EnvBase):
     def _push(self, step: Tensor) -> None:
         """Velocity kicks where ``step [N]`` (the step being taken, 1-based) hits an env's push
         interval; applied to the state this step's physics starts from."""
-        push = (step % self.push_interval) == 0
-        if self.sync_free:  # every world rewritten (unpushed ones unchanged); the step follows
-            dv = rnd.push_velocity(self.episode_seed, step, self._push_scale)
-            qvel = self.sim.qvel.clone()
-            qvel[:, :3] += dv * push.unsqueeze(-1)
-            self.sim.set_qvel(push, qvel, refresh=False)
+        if self.sync_free:
+            self._apply_push(*self._push_draws(step))
             return
+        push = (step % self.push_interval) == 0
         if not bool(push.any()):
             return
         ids = push.nonzero().squeeze(-1)
@@ -740,6 +755,18 @@ class TrackingEnv(EnvBase):
         qvel = self.sim.qvel[ids].clone()
         qvel[:, :3] += dv
         self.sim.set_qvel(ids, qvel, refresh=False)
+
+    def _push_draws(self, step: Tensor) -> tuple[Tensor, Tensor]:
+        """Mask path: which envs step ``step [N]`` pushes, and every env's velocity kick."""
+        push = (step % self.push_interval) == 0
+        return push, rnd.push_velocity(self.episode_seed, step, self._push_scale)
+
+    def _apply_push(self, push: Tensor, dv: Tensor) -> None:
+        """Add ``dv [N, 3]`` to the root velocity of the envs in ``push [N]``: every world
+        rewritten (unpushed ones unchanged); the step follows."""
+        qvel = self.sim.qvel.clone()
+        qvel[:, :3] += dv * push.unsqueeze(-1)
+        self.sim.set_qvel(push, qvel, refresh=False)
 
     # ---- observations ----------------------------------------------------------------------
     def _observe(
@@ -981,7 +1008,15 @@ class TrackingEnv(EnvBase):
         return qpos, qvel
 
     def _finish_episodes(self, sel: Tensor) -> None:
-        """Per-episode buffers of selection ``sel`` after the sim reset them."""
+        """Per-episode buffers of selection ``sel`` after the sim reset them (compiled with
+        ``cfg.compile`` on the mask path)."""
+        if self.cfg.compile and is_mask(sel):
+            self._compiled_part("finish")(sel, _Readouts(self.sim, contact=False))
+        else:
+            self._finish_from(sel, self.sim)
+
+    def _finish_from(self, sel: Tensor, sim) -> None:
+        """`_finish_episodes` with the sim's read-outs ``sim`` (the sim, or `_Readouts`)."""
         if self.sync_free:  # (its segments run as separate CUDA graphs: read again)
             ref = self.reference.read_frame(take(self.clip_id, sel), take(self.start_frame, sel))
         else:  # the frames _start_episodes just read for the same selection
@@ -991,7 +1026,7 @@ class TrackingEnv(EnvBase):
         put(self.fail_count, sel, 0)
         if self.elevation is not None:
             self.elevation.reset(sel, episode_ids=take(self.episode_seed, sel))
-        body_lin_vel_w = take(self.sim.body_lin_vel_w, sel)
+        body_lin_vel_w = take(sim.body_lin_vel_w, sel)
         ee = self.layout.end_effectors
         put(self.prev_anchor_lin_vel, sel, body_lin_vel_w[:, self.layout.anchor])
         put(self.prev_ee_vel, sel, body_lin_vel_w[:, ee])
