@@ -86,8 +86,9 @@ def test_compiled_step_matches_eager(world, stage, sync_free):
     assert b._compiled is not None and a._compiled is None
     assert not counters["graph_break"], dict(counters["graph_break"])
     # one graph per compiled part, traced once: post and observe, and on the mask path also
-    # pre (delay, push draws), the episode start and finish (the index path does them eagerly)
-    assert counters["stats"]["unique_graphs"] == (5 if sync_free else 2), dict(counters["stats"])
+    # pre (delay, push draws), the record of finished episodes, the episode start and finish
+    # (the index path does those eagerly)
+    assert counters["stats"]["unique_graphs"] == (6 if sync_free else 2), dict(counters["stats"])
     assert eager["next", "done"].sum() >= N, "the rollout should contain resets"
     assert eager["next", "terminated"].any() and eager["next", "truncated"].any()
     _assert_agree(eager, compiled)

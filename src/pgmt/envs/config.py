@@ -230,9 +230,9 @@ class EnvConfig:
     compile: bool = False
     """``torch.compile`` (inductor, static shapes, inductor's CUDA graphs off) the step's
     rewards, terminations and observations, and on the mask path (``sync_free``, the CUDA
-    default) the actuator delay, push draws, and the start and finish of new episodes, fusing
-    their hundreds of small ops. The generator draws, the record of finished episodes and the
-    simulator stay eager. On CUDA the compiled kernels run inside the env's own CUDA
+    default) the actuator delay, push draws, the record of finished episodes, and the start
+    and finish of new episodes, fusing their hundreds of small ops. The generator draws and
+    the simulator stay eager. On CUDA the compiled kernels run inside the env's own CUDA
     graphs (``cuda_graphs``). The first step compiles (~20-40 s on 2 CPU cores, less with a
     warm inductor cache); values agree with the eager step to float rounding (~1e-6), done
     flags exactly unless a value lies within rounding of a threshold. The env's own time per

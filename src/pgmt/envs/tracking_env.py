@@ -472,12 +472,13 @@ class TrackingEnv(EnvBase):
     def _compile_parts(self) -> dict:
         """``torch.compile`` (inductor, static shapes) of `_post_physics` and `_observations`
         with their state read, and on the mask path (one shape) of the actuator delay and push
-        draws, the episode start and finish. The simulator's own work, the generator draws and
-        the record of finished episodes stay outside. Inductor's own CUDA graphs stay off: the
+        draws, the record of finished episodes, the episode start and finish. The simulator's
+        own work and the generator draws stay outside. Inductor's own CUDA graphs stay off: the
         env captures the compiled kernels in its segment graphs."""
         opts = dict(backend="inductor", dynamic=False, options={"triton.cudagraphs": False})
         return {"pre": torch.compile(self._pre_traced, **opts),
                 "post": torch.compile(self._post_traced, **opts),
+                "record": torch.compile(self._record_from_uniforms, **opts),
                 "start": torch.compile(self._start_from_uniforms, **opts),
                 "finish": torch.compile(self._finish_from, **opts),
                 "observe": torch.compile(self._observe_traced, **opts)}  # fmt: skip
@@ -515,11 +516,14 @@ class TrackingEnv(EnvBase):
         applied = self.action_ring.gather(1, idx).squeeze(1)
         return self._default_q + self._action_scale * applied
 
-    def _pre_traced(self, action: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    def _pre_traced(self, action: Tensor) -> tuple[Tensor, Tensor | None, Tensor | None]:
         """What the compiled "pre" part computes (mask path): the targets, and which envs are
-        pushed with what root velocity change ``[N, 3]`` (applied to the sim outside)."""
-        push, dv = self._push_draws(self.step_count + 1)
-        return self._delayed_targets(action), push, dv
+        pushed with what root velocity change ``[N, 3]`` (applied to the sim outside; None
+        without pushes)."""
+        targets = self._delayed_targets(action)
+        if not self._pushes:
+            return targets, None, None
+        return targets, *self._push_draws(self.step_count + 1)
 
     def _post_physics(
         self, action: Tensor, sim: _Readouts | None = None
@@ -573,7 +577,7 @@ class TrackingEnv(EnvBase):
             io["targets"].copy_(self._pre_physics(io["action"]))
             return
         targets, push, dv = self._compiled_part("pre")(io["action"])
-        if self._pushes:
+        if push is not None:
             self._apply_push(push, dv)
         io["targets"].copy_(targets)
 
@@ -836,6 +840,21 @@ class TrackingEnv(EnvBase):
                 "level": z(())}  # fmt: skip
 
     def _record_finished(self, done: Tensor, terminated: Tensor, truncated: Tensor) -> None:
+        """Statistics, recovery schedule and curriculum of the episodes that end where
+        ``done [N]`` (compiled with ``cfg.compile`` on the mask path)."""
+        u_tile = None  # the mask path's curriculum uniforms: level reroll, column
+        if self.curriculum is not None and self.sync_free:
+            u_tile = torch.rand(done.shape[0], 2, generator=self.curriculum._gen,
+                                device=self.device)  # fmt: skip
+        if self.cfg.compile and self.sync_free:
+            self._compiled_part("record")(done, terminated, truncated, u_tile)
+        else:
+            self._record_from_uniforms(done, terminated, truncated, u_tile)
+
+    def _record_from_uniforms(
+        self, done: Tensor, terminated: Tensor, truncated: Tensor, u_tile: Tensor | None
+    ) -> None:
+        """`_record_finished` given the curriculum's uniforms ``u_tile [N, 2]`` (mask path)."""
         d = done.to(torch.float32)
         s = self._stats
         s["count"] += d.sum()
@@ -852,7 +871,7 @@ class TrackingEnv(EnvBase):
         trainable = done & (self._spec_episode == 0)  # spec episodes move no curriculum
         if self.curriculum is not None:
             if self.sync_free:
-                self.curriculum.update(trainable, truncated, terminated)
+                self.curriculum.update(trainable, truncated, terminated, u=u_tile)
             else:
                 ids = trainable.nonzero().squeeze(-1)
                 if ids.numel():

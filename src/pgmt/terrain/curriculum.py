@@ -98,18 +98,22 @@ class TerrainCurriculum:
         put(self.col, sel, self._cols[f, k])
 
     # --- curriculum -----------------------------------------------------------------------------
-    def update(self, env_ids: Tensor, completed: Tensor, failed: Tensor) -> None:
+    def update(
+        self, env_ids: Tensor, completed: Tensor, failed: Tensor, u: Tensor | None = None
+    ) -> None:
         """After the episodes of ``env_ids`` end: +promote if ``completed``, -demote if ``failed``.
 
         ``env_ids``: long ``[M]`` or a bool mask ``[N]`` (`pgmt.selection`), ``completed`` and
         ``failed`` one bool per selected row. Envs completing at the top level go to a random
         level when ``reroll_at_max``. Each updated env moves to a (random) column of its family.
+        ``u [·, 2]``: the uniforms of the level reroll and of the column (default: drawn here).
         """
         sel = _selection(env_ids, self.device)
         completed = completed.to(self.device, torch.bool).view(-1)
         failed = failed.to(self.device, torch.bool).view(-1)
         if not (len(completed) == len(failed) == rows(sel)):
             raise ValueError("completed and failed need one entry per selected env")
+        u = self._uniforms(u, (rows(sel), 2))
         lv = take(self.level, sel)
         at_max = lv >= self.max_level
         new = (
@@ -118,12 +122,10 @@ class TerrainCurriculum:
             - self.cfg.demote_on_failure * failed.long()
         )
         if self.cfg.reroll_at_max:
-            rnd = torch.randint(
-                0, self.num_levels, lv.shape, generator=self._gen, device=self.device
-            )
-            new = torch.where(completed & at_max, rnd, new)
+            reroll = (u[:, 0] * self.num_levels).long().clamp_max(self.num_levels - 1)
+            new = torch.where(completed & at_max, reroll, new)
         put(self.level, sel, new.clamp(0, self.max_level))
-        self._pick_columns(sel)
+        self._pick_columns(sel, u[:, 1])
 
     def spawn_xy_w(self, env_ids: Tensor, u: Tensor | None = None) -> Tensor:
         """World xy ``[·, 2]`` of the selection: tile centre + uniform offset in
