@@ -93,6 +93,17 @@ def test_given_uniforms_place_the_spawn_and_pick_the_column():
     assert cur.col.tolist() == want_cols and len(set(want_cols)) == 2
 
 
+def test_given_uniforms_reroll_the_top_level():
+    cur = _curr(3)  # 10 levels: u0 in [k/10, (k+1)/10) rerolls a completed top level to k
+    cur.level[:] = 9
+    u = torch.tensor([[0.0, 0.5], [0.55, 0.5], [0.999, 0.5]])
+    done = torch.ones(3, dtype=torch.bool)
+    cur.update(torch.arange(3), done, ~done, u=u)
+    assert cur.level.tolist() == [0, 5, 9]
+    with pytest.raises(ValueError, match=r"expected \[3, 2\]"):
+        cur.update(torch.arange(3), done, ~done, u=u[:, :1])
+
+
 def test_compatibility_rule_table():
     cur = _curr(4)
     table = cur.max_level_table(["ground", "dynamic", "locomotion"])
