@@ -11,9 +11,9 @@ defaults:
 
 hydra:
   run:
-    dir: runs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${oc.select:row,main}
+    dir: runs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${row_or_main:${row}}
   sweep:
-    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}_${oc.select:row,main}
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}_${row_or_main:${row}}
     subdir: ${hydra.job.num}
   job:
     chdir: false

@@ -116,6 +116,14 @@ def test_every_row_runs_one_smoke_iteration(row, tmp_path, shared_cache):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize(("overrides", "suffix"), [([], "_main"), (["+ablation=cnn"], "_cnn")])
+def test_run_folders_are_named_after_the_row(overrides, suffix):
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=overrides, return_hydra_config=True)
+    for folder in (cfg.hydra.run.dir, cfg.hydra.sweep.dir):
+        assert folder.endswith(suffix), folder
+
+
 def test_main_command_line_trains_and_writes_its_run_folder(tmp_path):
     out = subprocess.run(
         [sys.executable, "-m", "pgmt.run", "train=smoke", f"hydra.run.dir={tmp_path}"],

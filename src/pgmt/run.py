@@ -391,6 +391,9 @@ def _run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
 
 # ---------------------------------------------------------------------------- Hydra
 ConfigStore.instance().store(name="pgmt_defaults", node=OmegaConf.create(default_mapping()))
+# the run folder's suffix (conf/config.yaml): the paper row, or "main" for the main job
+# (``oc.select`` falls back only for a missing key, and ``row`` is present as null)
+OmegaConf.register_new_resolver("row_or_main", lambda row: row or "main", replace=True)
 
 
 @hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
