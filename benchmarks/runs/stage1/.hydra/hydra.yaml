@@ -2,7 +2,7 @@ hydra:
   run:
     dir: benchmarks/runs/stage1
   sweep:
-    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}_${oc.select:row,main}
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}_${row_or_main:${row}}
     subdir: ${hydra.job.num}
   launcher:
     _target_: hydra._internal.core_plugins.basic_launcher.BasicLauncher
@@ -118,11 +118,11 @@ hydra:
     - trainer.wandb=false
     - trainer.progress_bar=false
     - trainer.save_every=25
-    - trainer.time_budget_s=420
+    - trainer.time_budget_s=540
   job:
     name: run
     chdir: false
-    override_dirname: device=cuda,stage=pretrain,trainer.progress_bar=false,trainer.save_every=25,trainer.time_budget_s=420,trainer.wandb=false
+    override_dirname: device=cuda,stage=pretrain,trainer.progress_bar=false,trainer.save_every=25,trainer.time_budget_s=540,trainer.wandb=false
     id: ???
     num: ???
     config_name: config
