@@ -56,6 +56,8 @@ def test_cpu_table(tmp_path, capsys):
         assert min(raw, env, s_iter, ppo) > 0
         # env/raw time per step = raw throughput / env throughput, from the printed figures
         assert _number(r[col["env/raw time"]]) == pytest.approx(raw / env, rel=2e-3, abs=2e-3)
+        # the env does more than its own physics and read-outs
+        assert _number(r[col["env/own physics time"]]) > 1.0
         assert ppo == pytest.approx(4 * 24 / s_iter, rel=5e-3, abs=1.0)
         collect, learn = _number(r[col["of which collect s"]]), _number(r[col["GAE + update s"]])
         assert collect > 0 and learn > 0 and collect + learn <= s_iter + 2e-3  # printed to 1 ms
@@ -69,6 +71,8 @@ def test_cpu_table(tmp_path, capsys):
             r["raw_env_steps_per_s"] / r["env_env_steps_per_s"], rel=1e-9
         )
         assert r["ppo_learn_s"] == pytest.approx(r["ppo_advantage_s"] + r["ppo_update_s"])
+        assert f"{r['env_wrapped_ratio']:.3f}" == printed[col["env/own physics time"]]
+        assert r["env_wrapped_ratio"] < r["env_overhead_ratio"]  # read-outs in the denominator
     # no 8192 / 15,360 rows were measured: every target says so instead of a figure
     targets = report[report.index("Targets") :].splitlines()[1:]
     assert len(targets) == 5 and all(t.endswith(": not run") for t in targets)
@@ -100,8 +104,8 @@ def test_oom_cell_is_reported_and_the_rest_measured(monkeypatch, capsys):
     oom, ok = body
     assert oom[col["N"]] == "2" and ok[col["N"]] == "3"
     measured = ["raw physics env-steps/s", "TrackingEnv env-steps/s", "env/raw time",
-                "PPO env-steps/s", "PPO s/iter"]  # fmt: skip
-    assert [oom[col[c]] for c in measured] == ["OOM"] * 5
+                "env/own physics time", "PPO env-steps/s", "PPO s/iter"]  # fmt: skip
+    assert [oom[col[c]] for c in measured] == ["OOM"] * 6
     assert all(_number(ok[col[c]]) > 0 for c in measured)
 
 
@@ -112,8 +116,10 @@ def test_targets_block_met_and_missed():
         return {**r, **values}
 
     rows = [
-        row("flat", 8192, env_raw_ratio=1.10, env_env_steps_per_s=240_000.0),
-        row("terrain", 8192, env_raw_ratio=1.25),
+        row(
+            "flat", 8192, env_raw_ratio=1.30, env_wrapped_ratio=1.10, env_env_steps_per_s=240_000.0
+        ),
+        row("terrain", 8192, env_wrapped_ratio=1.25),  # fmt: skip
         row(
             "terrain",
             15360,
@@ -125,7 +131,9 @@ def test_targets_block_met_and_missed():
         ),  # fmt: skip
     ]
     lines = scale.targets_block(rows).splitlines()
-    assert lines[1].endswith("(flat): 1.100x: met (limit 1.150x)")
+    assert lines[1].endswith(
+        "(flat): 1.100x: met (limit 1.150x) [against the raw side's standing robots: 1.300x]"
+    )
     assert lines[2].endswith("(terrain): 1.250x: missed by 0.100x (limit 1.150x)")
     assert lines[3].endswith(": 240,000: missed by 10,000 (limit 250,000)")
     assert lines[4].endswith(": 2.500 s: met (limit 3.000 s)")
