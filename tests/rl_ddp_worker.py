@@ -3,6 +3,9 @@
 Each rank trains the toy task with its own env and seed on gloo, then writes its parameters,
 normaliser, learning rate, env state, `rank_spread` readings and whether `distributed_session`
 destroyed its process group to ``OUT_DIR/rank<r>.pt``.
+
+``rl_ddp_worker.py OUT_DIR budget``: only rank 0's time budget runs out (as when the ranks'
+clocks started apart); each rank writes why it stopped and at which iteration.
 """
 
 import sys
@@ -15,6 +18,20 @@ from pgmt.rl.config import PPOConfig, TrainerConfig
 from pgmt.rl.distributed import distributed_session, rank_spread
 from pgmt.rl.toy import ToyReachEnv, make_toy_actor_critic
 from pgmt.rl.trainer import Trainer
+
+
+def budget_stop(out_dir: Path) -> None:
+    torch.set_num_threads(1)
+    with distributed_session("gloo") as info:
+        env = ToyReachEnv(16)
+        actor, critic = make_toy_actor_critic(env, hidden=16)
+        budget_s = 1e-6 if info.rank == 0 else 1e9
+        cfg = TrainerConfig(seed=3, steps_per_env=8, save_every=100, wandb=False,
+                            progress_bar=False, time_budget_s=budget_s)  # fmt: skip
+        trainer = Trainer(env, actor, critic, PPOConfig(), cfg, out_dir / "run")
+        reason = trainer.train(5)
+        result = {"reason": reason, "iteration": trainer.iteration}
+    torch.save(result, out_dir / f"rank{info.rank}.pt")
 
 
 def main(out_dir: Path) -> None:
@@ -43,4 +60,4 @@ def main(out_dir: Path) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]))
+    (budget_stop if sys.argv[2:] == ["budget"] else main)(Path(sys.argv[1]))

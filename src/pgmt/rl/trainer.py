@@ -447,11 +447,17 @@ class Trainer:
             previous[sig] = signal.signal(sig, handler)
         return previous
 
-    def _should_stop(self) -> bool:
-        flag = torch.tensor([float(self._stop_requested)], device=self.device)
+    def _stop_reason(self, started_s: float) -> str | None:
+        """``"interrupted"`` (a signal), ``"budget"`` (``cfg.time_budget_s`` spent since the
+        ``perf_counter`` time ``started_s``) or None, the same on every rank: one rank's stop
+        stops all, since a rank that went on alone would wait forever in the next collective."""
+        budget = self.cfg.time_budget_s
+        spent = budget is not None and time.perf_counter() - started_s >= budget
+        flags = torch.tensor([float(self._stop_requested), float(spent)], device=self.device)
         if is_distributed():
-            dist.all_reduce(flag, op=dist.ReduceOp.MAX)
-        return bool(flag.item() > 0)
+            dist.all_reduce(flags, op=dist.ReduceOp.MAX)
+        interrupted, spent = flags.tolist()
+        return "interrupted" if interrupted else "budget" if spent else None
 
     def _postfix(self, record: Mapping[str, Any]) -> dict[str, str]:
         groups = [
@@ -515,12 +521,9 @@ class Trainer:
                     saved_at = self.iteration
                 if self.logger is not None and self.iteration % self.cfg.plot_every == 0:
                     self.logger.plot()
-                if self._should_stop():
-                    reason = "interrupted"
-                    break
-                budget = self.cfg.time_budget_s
-                if budget is not None and time.perf_counter() - started >= budget:
-                    reason = "budget"
+                stop = self._stop_reason(started)
+                if stop is not None:
+                    reason = stop
                     break
             if saved_at != self.iteration:
                 self.save()
