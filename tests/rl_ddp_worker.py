@@ -2,7 +2,8 @@
 
 Each rank trains the toy task with its own env and seed on gloo, then writes its parameters,
 normaliser, learning rate, env state, `rank_spread` readings and whether `distributed_session`
-destroyed its process group to ``OUT_DIR/rank<r>.pt``.
+destroyed its process group to ``OUT_DIR/rank<r>.pt``; its env reports rank-dependent episode
+statistics, which the trainer combines.
 
 ``rl_ddp_worker.py OUT_DIR budget``: only rank 0's time budget runs out (as when the ranks'
 clocks started apart); each rank writes why it stopped and at which iteration.
@@ -40,6 +41,12 @@ def main(out_dir: Path) -> None:
         torch.manual_seed(1000 + info.rank)  # different weights: the trainer broadcasts rank 0's
         env = ToyReachEnv(16)
         actor, critic = make_toy_actor_critic(env, hidden=16)
+        # env statistics of this rank: rank 0 finished no episode, rank 1 three of 12 steps
+        env.episode_stats = lambda: (
+            {"episode/count": 0.0, "episode/length_mean": float("nan"), "curriculum/x": 1.0}
+            if info.rank == 0
+            else {"episode/count": 3.0, "episode/length_mean": 12.0, "curriculum/x": 3.0}
+        )
         cfg = TrainerConfig(seed=3, steps_per_env=8, save_every=2, wandb=False, progress_bar=False)
         trainer = Trainer(env, actor, critic, PPOConfig(), cfg, out_dir / "run")
         trainer.train(2)

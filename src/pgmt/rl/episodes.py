@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Mapping, Sequence
 
 import torch
 from tensordict import TensorDictBase
@@ -65,3 +66,30 @@ class EpisodeTracker:
             )
         self.returns.copy_(state["returns"])
         self.lengths.copy_(state["lengths"])
+
+
+COUNT_KEY = "episode/count"
+
+
+def combine_rank_stats(per_rank: Sequence[Mapping[str, float]]) -> dict[str, float]:
+    """One record from every rank's env ``episode_stats`` (the same keys on each rank).
+
+    With ``episode/count`` among the keys, it is summed, and the other ``episode/*`` figures
+    are means over all ranks' episodes: weighted by each rank's count, NaN where no rank
+    finished one. Every other figure (per env: curriculum level, recovery share), and the
+    ``episode/*`` ones without a count, is the mean over ranks.
+    """
+    keys = list(per_rank[0])
+    if any(list(stats) != keys for stats in per_rank):
+        raise ValueError(f"ranks report different statistics: {[sorted(s) for s in per_rank]}")
+    out = {k: math.fsum(stats[k] for stats in per_rank) / len(per_rank) for k in keys}
+    if COUNT_KEY not in keys:
+        return out
+    counts = [stats[COUNT_KEY] for stats in per_rank]
+    total = math.fsum(counts)
+    out[COUNT_KEY] = total
+    for k in keys:
+        if k.startswith("episode/") and k != COUNT_KEY:
+            weighted = math.fsum(c * s[k] for c, s in zip(counts, per_rank, strict=True) if c)
+            out[k] = weighted / total if total else math.nan
+    return out

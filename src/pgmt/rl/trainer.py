@@ -39,13 +39,12 @@ from pgmt.rl.checkpoint import (
 )
 from pgmt.rl.config import PPOConfig, TrainerConfig
 from pgmt.rl.distributed import (
-    all_reduce_mean,
     broadcast_module,
     get_dist_info,
     is_distributed,
     rank_spread,
 )
-from pgmt.rl.episodes import EpisodeTracker
+from pgmt.rl.episodes import EpisodeTracker, combine_rank_stats
 from pgmt.rl.logger import MetricsLogger
 from pgmt.rl.normalizer import NormalizedModule, ObservationNormalizer
 from pgmt.rl.phases import PhaseClock
@@ -345,8 +344,10 @@ class Trainer:
         stats = {k: float(v) for k, v in stats_fn().items()}
         if is_distributed() and stats:
             keys = sorted(stats)
-            values = all_reduce_mean(torch.tensor([stats[k] for k in keys], device=self.device))
-            stats = dict(zip(keys, values.tolist(), strict=True))
+            local = torch.tensor([stats[k] for k in keys], dtype=torch.float64, device=self.device)
+            gathered = [torch.empty_like(local) for _ in range(self.dist.world_size)]
+            dist.all_gather(gathered, local)
+            stats = combine_rank_stats([dict(zip(keys, g.tolist(), strict=True)) for g in gathered])
         return stats
 
     def _final_obs(self) -> TensorDictBase | None:
