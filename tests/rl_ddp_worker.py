@@ -6,19 +6,22 @@ destroyed its process group to ``OUT_DIR/rank<r>.pt``; its env reports rank-depe
 statistics, which the trainer combines.
 
 ``rl_ddp_worker.py OUT_DIR budget``: only rank 0's time budget runs out (as when the ranks'
-clocks started apart); each rank writes why it stopped and at which iteration.
+clocks started apart), and rank 0 writes its checkpoint late; each rank writes why it stopped,
+at which iteration, and the latest checkpoint it found when `Trainer.train` returned.
 """
 
 import sys
+import time
 from pathlib import Path
 
 import torch
 import torch.distributed as dist
 
+from pgmt.rl import trainer as trainer_module
 from pgmt.rl.config import PPOConfig, TrainerConfig
 from pgmt.rl.distributed import distributed_session, rank_spread
 from pgmt.rl.toy import ToyReachEnv, make_toy_actor_critic
-from pgmt.rl.trainer import Trainer
+from pgmt.rl.trainer import Trainer, latest_checkpoint
 
 
 def budget_stop(out_dir: Path) -> None:
@@ -30,8 +33,18 @@ def budget_stop(out_dir: Path) -> None:
         cfg = TrainerConfig(seed=3, steps_per_env=8, save_every=100, wandb=False,
                             progress_bar=False, time_budget_s=budget_s)  # fmt: skip
         trainer = Trainer(env, actor, critic, PPOConfig(), cfg, out_dir / "run")
+        if info.rank == 0:  # a slow disk: rank 0 writes the checkpoint late
+            slow_save = trainer_module.save_checkpoint
+
+            def late_save(*args, **kwargs):
+                time.sleep(2.0)
+                return slow_save(*args, **kwargs)
+
+            trainer_module.save_checkpoint = late_save
         reason = trainer.train(5)
-        result = {"reason": reason, "iteration": trainer.iteration}
+        latest = latest_checkpoint(out_dir / "run")  # read at once, as pgmt.run does
+        result = {"reason": reason, "iteration": trainer.iteration,
+                  "latest": None if latest is None else latest.name}  # fmt: skip
     torch.save(result, out_dir / f"rank{info.rank}.pt")
 
 

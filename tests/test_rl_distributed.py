@@ -61,7 +61,8 @@ def test_two_ranks_stay_identical_after_updates(tmp_path):
 @pytest.mark.slow
 def test_one_ranks_spent_budget_stops_every_rank(tmp_path):
     """Rank 0's budget runs out after its first iteration, rank 1's never: both stop there
-    (rank 1 going on alone would hang in the next collective) and save one checkpoint."""
+    (rank 1 going on alone would hang in the next collective), and both find the checkpoint
+    that rank 0 writes late once `train` returns."""
     env = dict(os.environ, OMP_NUM_THREADS="1", WANDB_MODE="disabled")
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2"]
     result = subprocess.run([*cmd, str(WORKER), str(tmp_path), "budget"], env=env,
@@ -69,7 +70,7 @@ def test_one_ranks_spent_budget_stops_every_rank(tmp_path):
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     for rank in (0, 1):
         out = torch.load(tmp_path / f"rank{rank}.pt", weights_only=False)
-        assert out == {"reason": "budget", "iteration": 1}, (rank, out)
+        assert out == {"reason": "budget", "iteration": 1, "latest": "iter_0000001.pt"}, rank
     assert checkpoint_path(tmp_path / "run", 1).is_file()
 
 

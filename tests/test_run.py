@@ -150,6 +150,9 @@ def test_torchrun_two_cpu_ranks_train_one_iteration(tmp_path):
     record = json.loads((tmp_path / "metrics.jsonl").read_text().splitlines()[-1])
     assert record["env_steps"] == 2 * 4 * 4  # both ranks' envs (4 envs x 4 steps each)
     assert record["dist/param_spread"] == 0.0  # the ranks' parameters stayed identical
+    # rank 0 alone reports, naming the final checkpoint
+    assert out.stdout.count("checkpoint:") == 1
+    assert f"checkpoint: {tmp_path}/checkpoints/iter_0000001.pt" in out.stdout
 
 
 @pytest.mark.slow

@@ -17,6 +17,9 @@
 set -uo pipefail
 export PYTHONPATH=$PWD/.devkit/site:$PWD/src:${PYTHONPATH:-}
 export WARP_CACHE_PATH=$PWD/.devkit/warp-cache TORCHINDUCTOR_CACHE_DIR=$PWD/.devkit/inductor-cache
+# NVLink multicast stays off (the lent machines set these already; a multicast program can take
+# the host's shared GPUs out of service): keep them for torchrun's ranks too
+export NCCL_NVLS_ENABLE=0 TORCH_SYMM_MEM_DISABLE_MULTICAST=1 NVSHMEM_DISABLE_NVLS=1
 OUT=${OUT:?run on the device machine: OUT is its result folder}
 RUN=${RUN:-benchmarks/runs/stage1}
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/device.txt"

@@ -362,7 +362,8 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
 
 
 def run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
-    """Do what ``cfg`` asks in ``run_dir``; returns a summary (paths of what was written)."""
+    """Do what ``cfg`` asks in ``run_dir``; returns a summary (paths of what was written),
+    empty on the ranks after the first under torchrun."""
     # Tiny observation values (decaying buffers, near-zero velocities) become subnormal floats,
     # which make CPU matmuls and elementwise kernels 10-50x slower; flush them to zero.
     torch.set_flush_denormal(True)
@@ -372,6 +373,10 @@ def run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
 
 def _run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
     cfg = resolve_hardware(cfg)
+    main_rank = get_dist_info().is_main
+    if cfg.task == "eval" and not main_rank:
+        log.info("task=eval under torchrun: rank 0 evaluates, this rank has nothing to do")
+        return {}
     motions = load_motions(cfg)
     summary: dict[str, Any] = {"run_dir": str(run_dir)}
     if cfg.task == "eval":
@@ -383,6 +388,8 @@ def _run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
         init = pretrain_checkpoint(cfg, motions)
         summary["pretrain_checkpoint"] = str(init)
         final = train_stage(cfg, "inject", run_dir, motions, init_checkpoint=init)
+    if not main_rank:  # rank 0 reports, and evaluates alone
+        return {}
     summary["checkpoint"] = str(final)
     if cfg.evaluate:
         summary["result"] = str(evaluate_checkpoint(cfg, final, run_dir, motions))

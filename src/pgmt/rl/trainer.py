@@ -477,7 +477,8 @@ class Trainer:
         """Run until ``max_iterations`` (or ``num_iterations`` more); returns why it stopped.
 
         Returns ``"done"``, ``"budget"`` (``cfg.time_budget_s`` spent) or ``"interrupted"``
-        (SIGINT/SIGTERM); in every case the current iteration is finished and a checkpoint saved.
+        (SIGINT/SIGTERM); in every case the current iteration is finished and a checkpoint saved,
+        which every rank can read once this returns.
         """
         stop_at = self.cfg.max_iterations
         if num_iterations is not None:
@@ -528,6 +529,8 @@ class Trainer:
                     break
             if saved_at != self.iteration:
                 self.save()
+            if is_distributed():  # the last checkpoint is on disk before any rank goes on
+                dist.barrier()
             if self.logger is not None:
                 self.logger.plot()
         finally:
