@@ -138,21 +138,26 @@ def test_main_command_line_trains_and_writes_its_run_folder(tmp_path):
 
 @pytest.mark.slow
 def test_torchrun_two_cpu_ranks_train_one_iteration(tmp_path):
-    """The entry point under torchrun (gloo on the CPU): both ranks step, rank 0 writes."""
+    """The entry point under torchrun (gloo on the CPU) on a paper row: both ranks step through
+    stage 1 and stage 2 (started from stage 1's checkpoint), rank 0 writes, logs and evaluates."""
     out = subprocess.run(
         [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "-m", "pgmt.run",
-         "train=smoke", f"hydra.run.dir={tmp_path}"],
+         "+ablation=ours", "train=smoke", f"hydra.run.dir={tmp_path}"],
         capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
+    (stage1,) = (tmp_path / "cache").glob("pretrain-*/checkpoints/iter_0000001.pt")
+    assert out.stdout.count(f"starting from stage-1 checkpoint {stage1}") == 1  # rank 0 logs
+    assert out.stdout.count("result:") == 1 and (tmp_path / "eval_result.json").is_file()
     seeds = json.loads((tmp_path / "seeds.json").read_text())
     assert seeds["world_size"] == 2 and seeds["rank_seeds"] == [0, 1]
     record = json.loads((tmp_path / "metrics.jsonl").read_text().splitlines()[-1])
     assert record["env_steps"] == 2 * 4 * 4  # both ranks' envs (4 envs x 4 steps each)
     assert record["dist/param_spread"] == 0.0  # the ranks' parameters stayed identical
     # rank 0 alone reports, naming the final checkpoint
-    assert out.stdout.count("checkpoint:") == 1
-    assert f"checkpoint: {tmp_path}/checkpoints/iter_0000001.pt" in out.stdout
+    assert [ln for ln in out.stdout.splitlines() if ln.startswith("checkpoint:")] == [
+        f"checkpoint: {tmp_path}/checkpoints/iter_0000001.pt"
+    ]
 
 
 @pytest.mark.slow

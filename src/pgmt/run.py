@@ -341,7 +341,7 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
                           tags, allowed)  # fmt: skip
     start_frames = specs.start_frames(motions.num_frames.cpu().numpy())
     tile_cols = specs.tile_columns({f: env.terrain.family_columns(f) for f in ev.families})
-    log.info("evaluating %s on %d matched episodes of %.0f s", checkpoint, len(specs), ev.horizon_s)
+    log.info("evaluating %s on %d matched episodes of %g s", checkpoint, len(specs), ev.horizon_s)
     metrics = run_protocol(env, policy, specs, start_frames, tile_cols, horizon_steps,
                            ev.contact_force_threshold_n)  # fmt: skip
     result = build_result(
@@ -367,7 +367,9 @@ def run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
     # Tiny observation values (decaying buffers, near-zero velocities) become subnormal floats,
     # which make CPU matmuls and elementwise kernels 10-50x slower; flush them to zero.
     torch.set_flush_denormal(True)
-    with distributed_session():  # a process group when launched by torchrun, nothing otherwise
+    with distributed_session() as info:  # a process group under torchrun, nothing otherwise
+        if not info.is_main:  # rank 0 tells the story; the other ranks only warn
+            logging.getLogger("pgmt").setLevel(logging.WARNING)
         return _run(cfg, run_dir)
 
 
