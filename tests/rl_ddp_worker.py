@@ -34,11 +34,11 @@ def budget_stop(out_dir: Path) -> None:
                             progress_bar=False, time_budget_s=budget_s)  # fmt: skip
         trainer = Trainer(env, actor, critic, PPOConfig(), cfg, out_dir / "run")
         if info.rank == 0:  # a slow disk: rank 0 writes the checkpoint late
-            slow_save = trainer_module.save_checkpoint
+            real_save = trainer_module.save_checkpoint
 
             def late_save(*args, **kwargs):
                 time.sleep(2.0)
-                return slow_save(*args, **kwargs)
+                return real_save(*args, **kwargs)
 
             trainer_module.save_checkpoint = late_save
         reason = trainer.train(5)
@@ -54,7 +54,7 @@ def main(out_dir: Path) -> None:
         torch.manual_seed(1000 + info.rank)  # different weights: the trainer broadcasts rank 0's
         env = ToyReachEnv(16)
         actor, critic = make_toy_actor_critic(env, hidden=16)
-        # env statistics of this rank: rank 0 finished no episode, rank 1 three of 12 steps
+        # env statistics of this rank: rank 0 finished no episode, rank 1 three of 12 steps each
         env.episode_stats = lambda: (
             {"episode/count": 0.0, "episode/length_mean": float("nan"), "curriculum/x": 1.0}
             if info.rank == 0

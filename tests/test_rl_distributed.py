@@ -47,7 +47,7 @@ def test_two_ranks_stay_identical_after_updates(tmp_path):
     assert len(records) == 2
     # every iteration logs the ranks' largest parameter difference: none
     assert [r["dist/param_spread"] for r in records] == [0.0, 0.0]
-    # the env statistics of both ranks as one: rank 0 had no episode, rank 1 three of 12 steps
+    # the env statistics of both ranks as one: rank 0 had no episode, rank 1 three of 12 steps each
     for r in records:
         assert (r["episode/count"], r["episode/length_mean"], r["curriculum/x"]) == (3, 12, 2)
     assert r0["spread_equal"] == r1["spread_equal"] == 0.0

@@ -376,8 +376,7 @@ def run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
 def _run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
     cfg = resolve_hardware(cfg)
     main_rank = get_dist_info().is_main
-    if cfg.task == "eval" and not main_rank:
-        log.info("task=eval under torchrun: rank 0 evaluates, this rank has nothing to do")
+    if cfg.task == "eval" and not main_rank:  # rank 0 evaluates alone
         return {}
     motions = load_motions(cfg)
     summary: dict[str, Any] = {"run_dir": str(run_dir)}
