@@ -136,6 +136,27 @@ def test_main_command_line_trains_and_writes_its_run_folder(tmp_path):
     assert records[-1]["iteration"] == 1 and records[-1]["stage"] == "pretrain"
 
 
+@pytest.mark.parametrize(("device", "backend"), [("cpu", "gloo"), ("auto", None)])
+def test_a_cpu_run_asks_for_gloo_even_where_cuda_is(monkeypatch, tmp_path, device, backend):
+    """NCCL cannot reduce CPU tensors: a CPU run under torchrun takes gloo, whatever the machine
+    has; otherwise the session picks (NCCL where CUDA is)."""
+    import pgmt.run as run_module
+
+    asked = []
+
+    class Stop(Exception):
+        pass
+
+    def session(requested=None):
+        asked.append(requested)
+        raise Stop
+
+    monkeypatch.setattr(run_module, "distributed_session", session)
+    with pytest.raises(Stop):
+        run(_compose([f"device={device}"]), tmp_path)
+    assert asked == [backend]
+
+
 @pytest.mark.slow
 def test_torchrun_two_cpu_ranks_train_one_iteration(tmp_path):
     """The entry point under torchrun (gloo on the CPU) on a paper row: both ranks step through

@@ -367,7 +367,9 @@ def run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
     # Tiny observation values (decaying buffers, near-zero velocities) become subnormal floats,
     # which make CPU matmuls and elementwise kernels 10-50x slower; flush them to zero.
     torch.set_flush_denormal(True)
-    with distributed_session() as info:  # a process group under torchrun, nothing otherwise
+    # under torchrun: gloo for a CPU run, else NCCL where CUDA is (the session's default)
+    backend = "gloo" if cfg.device == "cpu" else None
+    with distributed_session(backend) as info:  # nothing without torchrun
         if not info.is_main:  # rank 0 tells the story; the other ranks only warn
             logging.getLogger("pgmt").setLevel(logging.WARNING)
         return _run(cfg, run_dir)
