@@ -2,11 +2,19 @@
 
 import csv
 import json
+import math
 
 import matplotlib
 import pytest
 
-from pgmt.rl.curves import curve_rows, drop_repeated, main, plot_curves, write_csv
+from pgmt.rl.curves import (
+    curve_rows,
+    drop_repeated,
+    main,
+    plot_curves,
+    running_median,
+    write_csv,
+)
 from pgmt.rl.rundir import write_run_info
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -174,3 +182,32 @@ def test_missing_wall_time_is_a_gap(tmp_path):
     fig = plot_curves(rows)
     boundary = fig.get_axes()[3].lines[1]  # the terrain-level curve, then the stage boundary
     assert list(boundary.get_xdata()) == [1.0, 1.0]  # last known x of "a"
+
+
+def test_running_median_within_stages_over_gaps():
+    nan = float("nan")
+    spike = [1.0, 1.0, 9.0, 1.0, 1.0]
+    assert running_median(spike, ["a"] * 5, 3) == [1.0] * 5  # a one-row spike is gone
+    assert running_median(spike, ["a"] * 5, 1) == spike  # window 1: the values
+    # row 0 sees only its own stage: 1, not the median 3 of (1, 5)
+    assert running_median([1.0, 5.0, 5.0, 5.0], ["a", "b", "b", "b"], 3) == [1.0, 5.0, 5.0, 5.0]
+    out = running_median([2.0, nan, 4.0, nan, nan, nan], ["a"] * 6, 3)
+    assert out[:3] == [2.0, 3.0, 4.0] and out[3] == 4.0 and math.isnan(out[4])
+
+
+def test_smoothed_figure_draws_the_median_over_the_faint_raw_values(runs):
+    rows = curve_rows(list(runs), labels=["pre", "perc"])
+    fig = plot_curves(rows, smooth=3)
+    length_ax = fig.get_axes()[0]
+    raw, smoothed = length_ax.lines[:2]
+    y = [r["episode_length_s"] for r in rows]  # 1.0, None, 1.5, 2.0 | 0.5, 3.0
+    assert list(smoothed.get_ydata()) == [1.0, 1.25, 1.75, 1.75, 1.75, 1.75]
+    assert raw.get_alpha() == 0.3 and raw.get_color() == smoothed.get_color()
+    assert [v for v in raw.get_ydata() if v == v] == [v for v in y if v is not None]
+    assert raw.get_label().startswith("_")  # unlabelled: the legend names the smoothed lines
+
+
+def test_cli_refuses_a_negative_window(runs, tmp_path):
+    with pytest.raises(SystemExit):
+        main([str(runs[0]), "--png", str(tmp_path / "p.png"), "--csv", str(tmp_path / "c.csv"),
+              "--smooth", "-1"])  # fmt: skip

@@ -22,6 +22,10 @@ started a fresh episode there, so its episode statistics count only the short ep
 ended within that iteration. Such rows have ``resumed`` = 1 in the CSV and a dotted line in the
 figure.
 
+``--smooth W`` draws each curve as its running median over W iterations (centred, within a
+stage, NaN gaps skipped) over the raw values drawn faint; the CSV keeps the raw values. The
+median passes over the few short-episode iterations after a resume.
+
 Panels: episode length in seconds (``episode/length_mean`` control steps x 0.02 s), return per
 reward group, timeout and failure rate (shares of the episodes ended in an iteration; the rest
 reached their clip's end), curriculum terrain level. ``None``/NaN values are gaps. Env steps
@@ -34,6 +38,7 @@ import argparse
 import csv
 import json
 import math
+import statistics
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -165,10 +170,25 @@ def write_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
     return path
 
 
-def plot_curves(rows: Sequence[dict[str, Any]], png: str | Path | None = None):
+def running_median(values: Sequence[float], stages: Sequence[str], window: int) -> list[float]:
+    """The median of the finite ``values`` in a centred window of ``window`` rows of the same
+    stage (NaN where there is none); ``window`` <= 1 returns the values."""
+    if window <= 1:
+        return list(values)
+    half = window // 2
+    out = []
+    for i, stage in enumerate(stages):
+        near = [values[j] for j in range(max(0, i - half), min(len(values), i + half + 1))
+                if stages[j] == stage and not math.isnan(values[j])]  # fmt: skip
+        out.append(statistics.median(near) if near else math.nan)
+    return out
+
+
+def plot_curves(rows: Sequence[dict[str, Any]], png: str | Path | None = None, smooth: int = 0):
     """Four panels against GPU-minutes (matplotlib Agg); saved to ``png`` if given.
 
-    Returns the figure (closed from pyplot's registry, still drawable).
+    ``smooth`` > 1: each curve is its running median over that many iterations, over the raw
+    values drawn faint. Returns the figure (closed from pyplot's registry, still drawable).
     """
     import matplotlib
 
@@ -179,6 +199,7 @@ def plot_curves(rows: Sequence[dict[str, Any]], png: str | Path | None = None):
         return [math.nan if row.get(name) is None else float(row[name]) for row in rows]
 
     x = series("gpu_minutes")
+    stages = [row["stage"] for row in rows]
     boundaries = []  # (last x of the stage before, label of the stage that starts)
     last_x = 0.0
     for i, row in enumerate(rows):
@@ -192,7 +213,12 @@ def plot_curves(rows: Sequence[dict[str, Any]], png: str | Path | None = None):
         names = names or [n for n in columns(rows) if n.startswith("return_")]
         for n in names:
             label = n.removeprefix("return_").removesuffix("_rate")
-            ax.plot(x, series(n), marker=".", markersize=3, label=label)
+            y = series(n)
+            if smooth > 1:
+                (raw,) = ax.plot(x, y, linewidth=0.5, alpha=0.3)
+                ax.plot(x, running_median(y, stages, smooth), color=raw.get_color(), label=label)
+            else:
+                ax.plot(x, y, marker=".", markersize=3, label=label)
         for bx, label in boundaries:
             ax.axvline(bx, color="gray", linestyle="--", linewidth=1)
             ax.annotate(
@@ -237,10 +263,14 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--csv", required=True, help="output table")
     parser.add_argument("--label", action="append", help="stage name, once per input")
     parser.add_argument("--control-dt", type=float, default=CONTROL_DT_S, help="control step (s)")
+    parser.add_argument("--smooth", type=int, default=0, metavar="W",
+                        help="figure: running median over W iterations (0: raw values only)")  # fmt: skip
     args = parser.parse_args(argv)
+    if args.smooth < 0:
+        parser.error(f"--smooth {args.smooth}: give a window of 0 (off) or more iterations")
     rows = curve_rows(args.inputs, args.label, args.control_dt)
     write_csv(rows, args.csv)
-    plot_curves(rows, args.png)
+    plot_curves(rows, args.png, smooth=args.smooth)
     print(f"{len(rows)} rows -> {args.csv}, {args.png}")
 
 
