@@ -137,7 +137,7 @@ def test_main_command_line_trains_and_writes_its_run_folder(tmp_path):
 
 
 @pytest.mark.parametrize(("device", "backend"), [("cpu", "gloo"), ("auto", None)])
-def test_a_cpu_run_asks_for_gloo_even_where_cuda_is(monkeypatch, tmp_path, device, backend):
+def test_a_cpu_run_asks_for_gloo(monkeypatch, tmp_path, device, backend):
     """NCCL cannot reduce CPU tensors: a CPU run under torchrun takes gloo, whatever the machine
     has; otherwise the session picks (NCCL where CUDA is)."""
     import pgmt.run as run_module
@@ -158,7 +158,7 @@ def test_a_cpu_run_asks_for_gloo_even_where_cuda_is(monkeypatch, tmp_path, devic
 
 
 @pytest.mark.slow
-def test_torchrun_two_cpu_ranks_train_one_iteration(tmp_path):
+def test_torchrun_two_cpu_ranks_run_a_paper_row(tmp_path):
     """The entry point under torchrun (gloo on the CPU) on a paper row: both ranks step through
     stage 1 and stage 2 (started from stage 1's checkpoint), rank 0 writes, logs and evaluates."""
     out = subprocess.run(
