@@ -1,11 +1,12 @@
-"""Worker for test_rl_distributed: ``torchrun --nproc_per_node=2 rl_ddp_worker.py OUT_DIR``.
+"""Worker for test_rl_distributed: ``torchrun --nproc_per_node=2 rl_ddp_worker.py OUT_DIR
+[main|budget] [gloo|nccl]`` (default ``main gloo``; nccl: each rank on its own GPU).
 
 Each rank trains the toy task with its own env and seed on gloo, then writes its parameters,
 normaliser, learning rate, env state, `rank_spread` readings and whether `distributed_session`
 destroyed its process group to ``OUT_DIR/rank<r>.pt``; its env reports rank-dependent episode
 statistics, which the trainer combines.
 
-``rl_ddp_worker.py OUT_DIR budget``: only rank 0's time budget runs out (as when the ranks'
+``budget``: only rank 0's time budget runs out (as when the ranks'
 clocks started apart), and rank 0 writes its checkpoint late; each rank writes why it stopped,
 at which iteration, and the latest checkpoint it found when `Trainer.train` returned.
 """
@@ -24,10 +25,14 @@ from pgmt.rl.toy import ToyReachEnv, make_toy_actor_critic
 from pgmt.rl.trainer import Trainer, latest_checkpoint
 
 
-def budget_stop(out_dir: Path) -> None:
+def _device(backend: str, local_rank: int) -> str:
+    return f"cuda:{local_rank}" if backend == "nccl" else "cpu"
+
+
+def budget_stop(out_dir: Path, backend: str) -> None:
     torch.set_num_threads(1)
-    with distributed_session("gloo") as info:
-        env = ToyReachEnv(16)
+    with distributed_session(backend) as info:
+        env = ToyReachEnv(16, device=_device(backend, info.local_rank))
         actor, critic = make_toy_actor_critic(env, hidden=16)
         budget_s = 1e-6 if info.rank == 0 else 1e9
         cfg = TrainerConfig(seed=3, steps_per_env=8, save_every=100, wandb=False,
@@ -48,11 +53,11 @@ def budget_stop(out_dir: Path) -> None:
     torch.save(result, out_dir / f"rank{info.rank}.pt")
 
 
-def main(out_dir: Path) -> None:
+def main(out_dir: Path, backend: str) -> None:
     torch.set_num_threads(1)
-    with distributed_session("gloo") as info:
+    with distributed_session(backend) as info:
         torch.manual_seed(1000 + info.rank)  # different weights: the trainer broadcasts rank 0's
-        env = ToyReachEnv(16)
+        env = ToyReachEnv(16, device=_device(backend, info.local_rank))
         actor, critic = make_toy_actor_critic(env, hidden=16)
         # env statistics of this rank: rank 0 finished no episode, rank 1 three of 12 steps each
         env.episode_stats = lambda: (
@@ -64,10 +69,10 @@ def main(out_dir: Path) -> None:
         trainer = Trainer(env, actor, critic, PPOConfig(), cfg, out_dir / "run")
         trainer.train(2)
         result = {
-            "params": {k: v.clone() for k, v in trainer.model.state_dict().items()},
-            "normalizer": trainer.normalizer.state_dict(),
+            "params": {k: v.cpu().clone() for k, v in trainer.model.state_dict().items()},
+            "normalizer": {k: v.cpu().clone() for k, v in trainer.normalizer.state_dict().items()},
             "lr": trainer.ppo.lr,
-            "env_pos": env.pos.clone(),
+            "env_pos": env.pos.cpu().clone(),
             "world_size": info.world_size,
         }
         # the spread check itself: zero now, and it sees a difference put on one rank
@@ -80,4 +85,5 @@ def main(out_dir: Path) -> None:
 
 
 if __name__ == "__main__":
-    (budget_stop if sys.argv[2:] == ["budget"] else main)(Path(sys.argv[1]))
+    out, mode, backend = (sys.argv[1:] + ["main", "gloo"])[:3]
+    {"main": main, "budget": budget_stop}[mode](Path(out), backend)

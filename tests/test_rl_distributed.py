@@ -18,14 +18,25 @@ from pgmt.rl.trainer import checkpoint_path
 WORKER = Path(__file__).with_name("rl_ddp_worker.py")
 
 
-@pytest.mark.slow
-def test_two_ranks_stay_identical_after_updates(tmp_path):
+TWO_GPUS = pytest.mark.skipif(torch.cuda.device_count() < 2, reason="needs 2 CUDA devices")
+BACKENDS = [
+    pytest.param("gloo", marks=pytest.mark.slow),
+    pytest.param("nccl", marks=[pytest.mark.gpu, TWO_GPUS]),
+]
+
+
+def _run_worker(tmp_path, mode: str, backend: str, timeout_s: float) -> None:
+    """Two ranks of ``rl_ddp_worker.py`` in ``mode`` on ``backend``, launched like torchrun."""
     env = dict(os.environ, OMP_NUM_THREADS="1", WANDB_MODE="disabled")
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2"]
-    result = subprocess.run(
-        [*cmd, str(WORKER), str(tmp_path)], env=env, capture_output=True, text=True, timeout=300
-    )
+    result = subprocess.run([*cmd, str(WORKER), str(tmp_path), mode, backend], env=env,
+                            capture_output=True, text=True, timeout=timeout_s)  # fmt: skip
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_two_ranks_stay_identical_after_updates(tmp_path, backend):
+    _run_worker(tmp_path, "main", backend, timeout_s=300)
     r0 = torch.load(tmp_path / "rank0.pt", weights_only=False)
     r1 = torch.load(tmp_path / "rank1.pt", weights_only=False)
     assert r0["world_size"] == 2
@@ -58,16 +69,12 @@ def test_two_ranks_stay_identical_after_updates(tmp_path):
     assert r0["group_destroyed"] and r1["group_destroyed"]
 
 
-@pytest.mark.slow
-def test_one_ranks_spent_budget_stops_every_rank(tmp_path):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_one_ranks_spent_budget_stops_every_rank(tmp_path, backend):
     """Rank 0's budget runs out after its first iteration, rank 1's never: both stop there
     (rank 1 going on alone would hang in the next collective), and both find the checkpoint
     that rank 0 writes late once `train` returns."""
-    env = dict(os.environ, OMP_NUM_THREADS="1", WANDB_MODE="disabled")
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2"]
-    result = subprocess.run([*cmd, str(WORKER), str(tmp_path), "budget"], env=env,
-                            capture_output=True, text=True, timeout=120)  # fmt: skip
-    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    _run_worker(tmp_path, "budget", backend, timeout_s=120)
     for rank in (0, 1):
         out = torch.load(tmp_path / f"rank{rank}.pt", weights_only=False)
         assert out == {"reason": "budget", "iteration": 1, "latest": "iter_0000001.pt"}, rank
