@@ -34,6 +34,7 @@ def budget_stop(out_dir: Path, backend: str) -> None:
     with distributed_session(backend) as info:
         env = ToyReachEnv(16, device=_device(backend, info.local_rank))
         actor, critic = make_toy_actor_critic(env, hidden=16)
+        actor.to(env.device), critic.to(env.device)
         budget_s = 1e-6 if info.rank == 0 else 1e9
         cfg = TrainerConfig(seed=3, steps_per_env=8, save_every=100, wandb=False,
                             progress_bar=False, time_budget_s=budget_s)  # fmt: skip
@@ -59,6 +60,7 @@ def main(out_dir: Path, backend: str) -> None:
         torch.manual_seed(1000 + info.rank)  # different weights: the trainer broadcasts rank 0's
         env = ToyReachEnv(16, device=_device(backend, info.local_rank))
         actor, critic = make_toy_actor_critic(env, hidden=16)
+        actor.to(env.device), critic.to(env.device)
         # env statistics of this rank: rank 0 finished no episode, rank 1 three of 12 steps each
         env.episode_stats = lambda: (
             {"episode/count": 0.0, "episode/length_mean": float("nan"), "curriculum/x": 1.0}
