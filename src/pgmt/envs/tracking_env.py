@@ -643,8 +643,8 @@ class TrackingEnv(EnvBase):
         """One CUDA graph per segment, sharing a memory pool; the env's random generators are
         registered so that every replay draws fresh numbers."""
         generators = [self._gen]
-        if self.curriculum is not None and hasattr(self.curriculum, "_gen"):
-            generators.append(self.curriculum._gen)
+        if self.curriculum is not None:
+            generators.append(self.curriculum.generator)
         pool = torch.cuda.graph_pool_handle()
         graphs = {}
         torch.cuda.synchronize(self.device)
@@ -844,7 +844,7 @@ class TrackingEnv(EnvBase):
         ``done [N]`` (compiled with ``cfg.compile`` on the mask path)."""
         u_tile = None  # the mask path's curriculum uniforms: level reroll, column
         if self.curriculum is not None and self.sync_free:
-            u_tile = torch.rand(done.shape[0], 2, generator=self.curriculum._gen,
+            u_tile = torch.rand(done.shape[0], 2, generator=self.curriculum.generator,
                                 device=self.device)  # fmt: skip
         if self.cfg.compile and self.sync_free:
             self._compiled_part("record")(done, terminated, truncated, u_tile)
@@ -902,7 +902,7 @@ class TrackingEnv(EnvBase):
         u_env = torch.rand(m, 2, generator=self._gen, device=self.device)  # clip, start frame
         u_tile = None
         if self.curriculum is not None:  # family redraw, column, spawn offset x and y
-            u_tile = torch.rand(m, 4, generator=self.curriculum._gen, device=self.device)
+            u_tile = torch.rand(m, 4, generator=self.curriculum.generator, device=self.device)
         if self.cfg.compile and is_mask(sel):
             return self._compiled_part("start")(sel, u_env, u_tile)
         return self._start_from_uniforms(sel, u_env, u_tile)

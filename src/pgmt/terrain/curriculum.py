@@ -66,15 +66,17 @@ class TerrainCurriculum:
         self._tile_center_w = torch.as_tensor(
             centers, dtype=torch.float32, device=self.device
         )  # [L, C, 2]
-        self._gen = torch.Generator(device=self.device)
-        self._gen.manual_seed(int(seed))
+        # its draws (levels, families, columns, spawn offsets); a compiled or graph-captured
+        # caller draws its uniforms from it outside the compiled code and passes them as u=
+        self.generator = torch.Generator(device=self.device)
+        self.generator.manual_seed(int(seed))
         self.family = torch.zeros(num_envs, dtype=torch.long, device=self.device)  # [N]
         self.level = torch.zeros(num_envs, dtype=torch.long, device=self.device)  # [N]
         self.col = torch.zeros(num_envs, dtype=torch.long, device=self.device)  # [N]
         all_ids = torch.arange(num_envs, device=self.device)
         self.family[:] = self._draw_family(num_envs, self.family_weights.expand(num_envs, -1))
         self.level[:] = torch.randint(
-            0, cfg.init_max_level + 1, (num_envs,), generator=self._gen, device=self.device
+            0, cfg.init_max_level + 1, (num_envs,), generator=self.generator, device=self.device
         )
         self._pick_columns(all_ids)
 
@@ -83,7 +85,7 @@ class TerrainCurriculum:
         """``u`` (the caller's uniforms, checked for ``shape``), else fresh ones drawn from the
         curriculum's generator."""
         if u is None:
-            return torch.rand(shape, generator=self._gen, device=self.device)
+            return torch.rand(shape, generator=self.generator, device=self.device)
         if tuple(u.shape) != shape:
             raise ValueError(f"u has shape {tuple(u.shape)}, expected {list(shape)}")
         return u
@@ -214,7 +216,7 @@ class TerrainCurriculum:
             "family": self.family.cpu(),
             "level": self.level.cpu(),
             "col": self.col.cpu(),
-            "generator": self._gen.get_state(),
+            "generator": self.generator.get_state(),
         }
 
     def load_state_dict(self, state: dict[str, Tensor]) -> None:
@@ -226,7 +228,7 @@ class TerrainCurriculum:
         self.family.copy_(state["family"].to(self.device))
         self.level.copy_(state["level"].to(self.device))
         self.col.copy_(state["col"].to(self.device))
-        self._gen.set_state(state["generator"].cpu())
+        self.generator.set_state(state["generator"].cpu())
 
 
 def _selection(env_ids: Tensor, device: torch.device) -> Tensor:
