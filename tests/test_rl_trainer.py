@@ -3,6 +3,7 @@
 import json
 import os
 import signal
+import subprocess
 import time
 
 import pytest
@@ -301,3 +302,27 @@ def test_time_budget_stops_with_a_checkpoint(tmp_path):
     assert trainer.train() == "budget"
     assert trainer.iteration == 1  # the iteration in flight is finished, no more
     assert latest_checkpoint(tmp_path / "budget") == checkpoint_path(tmp_path / "budget", 1)
+
+
+def test_run_info_leaves_out_the_run_folders_own_files(tmp_path):
+    """A tracked run folder (benchmarks/runs/...) must not record its own outputs: the git
+    state names the code's changes only. A run outside the repository changes nothing."""
+    repo = tmp_path / "repo"
+    (repo / "src").mkdir(parents=True)
+    (repo / "runs" / "r").mkdir(parents=True)
+    (repo / "src" / "code.py").write_text("a = 1\n")
+    (repo / "runs" / "r" / "metrics.jsonl").write_text("{}\n")
+    git = ["git", "-c", "user.name=t", "-c", "user.email=t@t", "-C", str(repo)]
+    subprocess.run([*git, "init", "-q"], check=True)
+    subprocess.run([*git, "add", "."], check=True)
+    subprocess.run([*git, "commit", "-qm", "init"], check=True)
+    (repo / "src" / "code.py").write_text("a = 2\n")
+    (repo / "runs" / "r" / "metrics.jsonl").write_text('{"iteration": 1}\n')
+    run = write_run_info(repo / "runs" / "r", {}, seed=0, repo_dir=repo / "src")
+    info = json.loads((run / "git.json").read_text())
+    diff = (run / "git.diff").read_text()
+    assert info["dirty"] and info["status"] == [" M src/code.py"]
+    assert "+a = 2" in diff and "metrics.jsonl" not in diff
+    outside = write_run_info(tmp_path / "out", {}, seed=0, repo_dir=repo)
+    full = (outside / "git.diff").read_text()
+    assert "+a = 2" in full and "metrics.jsonl" in full

@@ -29,18 +29,29 @@ def _git(args: list[str], cwd: Path) -> tuple[str | None, str | None]:
     return out.stdout, None
 
 
-def git_info(repo_dir: str | Path | None = None) -> tuple[dict[str, Any], str]:
-    """Commit, dirty flag and diff against HEAD of the repository holding ``repo_dir``.
+def git_info(
+    repo_dir: str | Path | None = None, exclude: str | Path | None = None
+) -> tuple[dict[str, Any], str]:
+    """Commit, dirty flag, status and diff against HEAD of the repository holding ``repo_dir``.
 
-    ``repo_dir`` defaults to this source file's folder (the pgmt checkout). Without git or a
-    commit, the fields are ``None`` and ``error`` says why.
+    ``repo_dir`` defaults to this source file's folder (the pgmt checkout). ``exclude``: a
+    folder left out of the status and diff where it lies inside the repository (a tracked run
+    folder, which would otherwise record its own outputs, and a diff of them, every resume).
+    Without git or a commit, the fields are ``None`` and ``error`` says why.
     """
     cwd = Path(repo_dir) if repo_dir is not None else Path(__file__).resolve().parent
     commit, error = _git(["rev-parse", "HEAD"], cwd)
-    status, status_error = _git(["status", "--porcelain"], cwd)
+    top, _ = _git(["rev-parse", "--show-toplevel"], cwd)
+    paths: list[str] = []
+    if top is not None:
+        cwd = Path(top.strip())
+        if exclude is not None and Path(exclude).resolve().is_relative_to(cwd.resolve()):
+            rel = Path(exclude).resolve().relative_to(cwd.resolve()).as_posix()
+            paths = ["--", ".", f":(exclude){rel}"]
+    status, status_error = _git(["status", "--porcelain", *paths], cwd)
     diff = ""
     if commit is not None:
-        diff = _git(["diff", "HEAD"], cwd)[0] or ""
+        diff = _git(["diff", "HEAD", *paths], cwd)[0] or ""
     info = {
         "commit": commit.strip() if commit else None,
         "dirty": bool(status.strip()) if status is not None else None,
@@ -57,7 +68,8 @@ def write_run_info(
     world_size: int = 1,
     repo_dir: str | Path | None = None,
 ) -> Path:
-    """Write ``config.yaml``, ``git.json``, ``git.diff`` and ``seeds.json`` into ``run_dir``.
+    """Write ``config.yaml``, ``git.json``, ``git.diff`` and ``seeds.json`` into ``run_dir``
+    (the git state of the code, without ``run_dir``'s own files).
 
     ``config`` is the resolved config as plain containers (e.g.
     ``OmegaConf.to_container(cfg, resolve=True)``). Rank r of a distributed run uses
@@ -67,7 +79,7 @@ def write_run_info(
     run_dir.mkdir(parents=True, exist_ok=True)
     with open(run_dir / CONFIG_FILE, "w") as f:
         yaml.safe_dump(_plain(config), f, sort_keys=False)
-    info, diff = git_info(repo_dir)
+    info, diff = git_info(repo_dir, exclude=run_dir)  # the run's own files left out
     (run_dir / GIT_FILE).write_text(json.dumps(info, indent=2) + "\n")
     (run_dir / GIT_DIFF_FILE).write_text(diff)
     seeds = {
