@@ -16,6 +16,7 @@ from pgmt.envs.config import TerminationConfig
 from pgmt.hostsync import HostReads, no_cuda_sync
 from pgmt.motion.library import MotionLibrary
 from pgmt.terrain import TerrainConfig, generate_terrain
+from rollout_gaps import rollout_disagreements
 
 pytestmark = [
     pytest.mark.gpu,
@@ -70,15 +71,9 @@ def _specs(env: TrackingEnv, ids: torch.Tensor, round_: int) -> None:
 def test_cuda_graph_step_equals_the_eager_step(compiled):
     """Every episode fixed by a spec (no generator draw matters): the graph-replayed step
     (with ``compiled``: its rewards and observations compiled by ``env.compile``) gives the
-    eager step's rollout, resets included, as closely as two eager runs agree.
-
-    mujoco-warp's contact solver is not bitwise reproducible (atomic accumulation), so falling
-    robots under random actions drift apart between any two runs, by an amount that itself
-    varies from run to run: two eager runs agreed to 4e-7 in reward on an H200 where the graph
-    run was 1.6e-4 off (session 9), and to more than 1e-3 in proprio on the first H100 run. The
-    graph run may therefore drift as far as twice the eager pair, plus 1e-3 of each field's
-    range. A capture bug (a stale input, a value baked in at capture, an aliased buffer) moves
-    values by a sizeable part of their range, far beyond that."""
+    eager step's rollout, resets included, by the rules of `rollout_gaps`: tightly on the
+    first replay and at every restart, and within the drift physics allows elsewhere (two
+    eager runs calibrate it). A failure prints every gap's per-step profile."""
     dev = torch.device("cuda")
     n = 64
     lib = MotionLibrary.from_config(device="cuda")
@@ -94,29 +89,20 @@ def test_cuda_graph_step_equals_the_eager_step(compiled):
         envs.append(env)
         _specs(env, ids, 0)
         td = env.reset()
-        outs = []
+        outs, states = [], []
         for t in range(40):
             _specs(env, ids, t + 1)
             td["action"] = actions[t]
             out, td = env.step_and_maybe_reset(td)
-            outs.append(out)
-        rollouts.append(torch.stack(outs))
-    eager, eager2, graphed = rollouts
+            outs.append(out["next"])
+            states.append(torch.cat((env.sim.qpos, env.sim.qvel), -1))  # after the resets
+        steps = torch.stack(outs)
+        rollouts.append({"done": steps["done"].squeeze(-1), "state": torch.stack(states),
+                         "reward": steps["reward"], **steps["obs"].to_dict()})  # fmt: skip
     assert envs[2]._graphs is not None and envs[0]._graphs is None
     assert (envs[2]._compiled is not None) == compiled
-    assert eager["next", "done"].sum() >= n
-
-    def gap(a, b, key) -> float:
-        x, y = a["next", *key], b["next", *key]
-        both = torch.isfinite(x) & torch.isfinite(y)
-        assert torch.equal(torch.isfinite(x), torch.isfinite(y)), key
-        return float((x - y)[both].abs().max())
-
-    for key in (("reward",), ("obs", "proprio"), ("obs", "privileged"), ("obs", "reference")):
-        noise = gap(eager2, eager, key)
-        x = eager["next", *key]
-        value_range = float(x[torch.isfinite(x)].abs().max().clamp_min(1.0))
-        drift = gap(graphed, eager, key)
-        assert drift <= 2 * noise + 1e-3 * value_range, (key, drift, noise, value_range)
-    if torch.equal(eager2["next", "done"], eager["next", "done"]):  # physics agreed on the ends
-        assert torch.equal(graphed["next", "done"], eager["next", "done"])
+    eager, eager2, graphed = rollouts
+    assert eager["done"].sum() >= n
+    fields = ("reward", "proprio", "privileged", "reference")
+    found = rollout_disagreements(eager, eager2, graphed, fields)
+    assert not found, "\n".join(found)
