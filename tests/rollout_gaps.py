@@ -28,7 +28,7 @@ TIGHT_STEPS = 2  # steps 0 and 1: the graphed env's eager first step and its fir
 TIGHT_REL = 1e-4  # of a field's range, beyond twice the eager pair's gap, where nothing drifts
 RESET_STATE_ABS = 1e-5  # restart states: the same float32 ops on the same spec
 DRIFT_REL = 1e-2  # of a field's range, beyond twice the eager pair's gap, anywhere
-RESET_FIELDS = ("proprio", "reference")  # observations with nothing from before a reset
+RESET_FIELDS = ("proprio", "history", "reference")  # nothing in them from before a reset
 
 
 def _gap(a: Tensor, b: Tensor) -> Tensor:

@@ -103,6 +103,6 @@ def test_cuda_graph_step_equals_the_eager_step(compiled):
     assert (envs[2]._compiled is not None) == compiled
     eager, eager2, graphed = rollouts
     assert eager["done"].sum() >= n
-    fields = ("reward", "proprio", "privileged", "reference")
+    fields = ("reward", "proprio", "history", "privileged", "reference")
     found = rollout_disagreements(eager, eager2, graphed, fields)
     assert not found, "\n".join(found)
