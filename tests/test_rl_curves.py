@@ -211,3 +211,15 @@ def test_cli_refuses_a_negative_window(runs, tmp_path):
     with pytest.raises(SystemExit):
         main([str(runs[0]), "--png", str(tmp_path / "p.png"), "--csv", str(tmp_path / "c.csv"),
               "--smooth", "-1"])  # fmt: skip
+
+
+def test_close_resumes_share_one_label():
+    """Every resume gets its dotted line; a label only where it would not overlap the last one
+    (closer than 10% of the x span)."""
+    rows = [{"stage": "s", "gpu_minutes": float(m), "episode_length_s": 1.0,
+             "resumed": 1 if m in (20, 22, 50) else None} for m in range(101)]  # fmt: skip
+    length_ax = plot_curves(rows).get_axes()[0]
+    dotted = [ln.get_xdata()[0] for ln in length_ax.lines if ln.get_linestyle() == ":"]
+    assert dotted == [20.0, 22.0, 50.0]
+    labels = [t.xy[0] for t in length_ax.texts if t.get_text() == "resume"]
+    assert labels == [20.0, 50.0]

@@ -65,6 +65,7 @@ PANELS = (  # (title, CSV columns; None: the return columns)
     ("timeout and failure rate", ("timeout_rate", "failure_rate")),
     ("curriculum terrain level", ("terrain_level",)),
 )
+LABEL_GAP = 0.1  # a resume closer than this share of the x span to the last labelled one: no label
 
 
 def _number(value: Any) -> float | None:
@@ -207,6 +208,8 @@ def plot_curves(rows: Sequence[dict[str, Any]], png: str | Path | None = None, s
             boundaries.append((last_x, row["stage"]))
         last_x = last_x if math.isnan(x[i]) else x[i]
     resumes = [x[i] for i, row in enumerate(rows) if row.get("resumed") and not math.isnan(x[i])]
+    finite_x = [v for v in x if not math.isnan(v)]
+    x_span = max(finite_x) - min(finite_x) if finite_x else 0.0
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True, constrained_layout=True)
     for ax, (title, names) in zip(axes.flat, PANELS, strict=True):
         legend = names is None or len(names) > 1
@@ -230,8 +233,12 @@ def plot_curves(rows: Sequence[dict[str, Any]], png: str | Path | None = None, s
                 fontsize=8,
                 color="gray",
             )
+        labelled = None  # the x of the last labelled resume: labels closer than that overlap
         for rx in resumes:
             ax.axvline(rx, color="gray", linestyle=":", linewidth=1)
+            if labelled is not None and rx - labelled < LABEL_GAP * x_span:
+                continue
+            labelled = rx
             ax.annotate(
                 "resume",
                 (rx, 0),
