@@ -227,6 +227,8 @@ def test_episode_stats_and_state_dict(motions):
     env2.load_state_dict(sd)
     assert torch.equal(env2.sampler.failure_ema, env.sampler.failure_ema)
     assert torch.equal(env2.episode_index, env.episode_index)
+    with pytest.raises(ValueError, match="for 4 envs, this env has 2: resume with num_envs=4"):
+        make_env(motions, n=2).load_state_dict(sd)
 
 
 def test_recovery_starts_from_pool(motions, tmp_path):

@@ -1098,7 +1098,14 @@ class TrackingEnv(EnvBase):
         return out
 
     def load_state_dict(self, state: dict, *args, **kwargs) -> None:  # type: ignore[override]
-        """Restore ``state_dict`` output."""
+        """Restore ``state_dict`` output (of an env with as many envs)."""
+        saved_n = int(state["episode_index"].shape[0])
+        if saved_n != self.cfg.num_envs:
+            raise ValueError(
+                f"the checkpoint's env state is for {saved_n} envs, this env has "
+                f"{self.cfg.num_envs}: resume with num_envs={saved_n}, or train in a new run "
+                "folder (a stage-1 checkpoint starts a stage-2 run of any size)"
+            )
         self.recovery.load_state_dict(state["recovery"])
         self.episode_index.copy_(state["episode_index"].to(self.device))
         if "sampler" in state:
