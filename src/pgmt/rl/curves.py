@@ -233,7 +233,7 @@ def plot_curves(rows: Sequence[dict[str, Any]], png: str | Path | None = None, s
                 fontsize=8,
                 color="gray",
             )
-        labelled = None  # the x of the last labelled resume: labels closer than that overlap
+        labelled = None  # x of the last labelled resume
         for rx in resumes:
             ax.axvline(rx, color="gray", linestyle=":", linewidth=1)
             if labelled is not None and rx - labelled < LABEL_GAP * x_span:
