@@ -86,3 +86,18 @@ def rollout_disagreements(
         out.append(f"state other-eager: {_profile(state_gap)}\n"
                    f"state eager-eager: {_profile(noise)}")  # fmt: skip
     return out
+
+
+def rollout_summary(
+    eager: dict[str, Tensor], eager2: dict[str, Tensor], other: dict[str, Tensor],
+    fields: tuple[str, ...],
+) -> str:  # fmt: skip
+    """One line per field and the state: the worst gap of ``other`` and of ``eager2`` from
+    ``eager``, and the step of each (for the record, where the rules pass)."""
+    lines = []
+    for name in ("state", *fields):
+        drift, noise = _gap(other[name], eager[name]), _gap(eager2[name], eager[name])
+        d, n = drift.amax(1), noise.amax(1)
+        lines.append(f"{name}: other-eager {float(d.max()):.1e} at step {int(d.argmax())}, "
+                     f"eager-eager {float(n.max()):.1e} at step {int(n.argmax())}")  # fmt: skip
+    return "\n".join(lines)

@@ -16,7 +16,7 @@ from pgmt.envs.config import TerminationConfig
 from pgmt.hostsync import HostReads, no_cuda_sync
 from pgmt.motion.library import MotionLibrary
 from pgmt.terrain import TerrainConfig, generate_terrain
-from rollout_gaps import rollout_disagreements
+from rollout_gaps import rollout_disagreements, rollout_summary
 
 pytestmark = [
     pytest.mark.gpu,
@@ -104,5 +104,6 @@ def test_cuda_graph_step_equals_the_eager_step(compiled):
     eager, eager2, graphed = rollouts
     assert eager["done"].sum() >= n
     fields = ("reward", "proprio", "history", "privileged", "reference")
+    print(rollout_summary(eager, eager2, graphed, fields))  # shown by pytest -rP (call.sh passes -raP)
     found = rollout_disagreements(eager, eager2, graphed, fields)
     assert not found, "\n".join(found)

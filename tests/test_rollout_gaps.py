@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from rollout_gaps import rollout_disagreements
+from rollout_gaps import rollout_disagreements, rollout_summary
 
 T, N = 40, 16
 FIELDS = ("reward", "proprio", "privileged", "reference")
@@ -50,6 +50,10 @@ def test_physics_like_drift_agrees():
     eager, eager2, other = _runs()
     assert rollout_disagreements(eager, eager2, other, FIELDS) == []
     assert rollout_disagreements(eager, eager2, eager, FIELDS) == []
+    summary = rollout_summary(eager, eager2, other, FIELDS).splitlines()
+    assert [line.split(":")[0] for line in summary] == ["state", *FIELDS]
+    # the first steps each drift reaches its cap: 1e-7 x 3^10 > 5e-3, 1e-8 x 3^5 > 1e-6
+    assert summary[1] == "reward: other-eager 5.0e-03 at step 10, eager-eager 1.0e-06 at step 5"
 
 
 def _stale_reward(other):  # the reward of the step before (a stale input from the first replay)

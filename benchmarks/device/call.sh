@@ -50,7 +50,7 @@ done
 if [ -n "${TESTS:-}" ]; then
   [ "$TESTS" = all ] && TESTS=tests  # every gpu-marked test
   tlimit=400; [ -n "${END:-}" ] && tlimit=$(( END - $(date +%s) - 40 ))
-  timeout $tlimit python -m pytest -q -m gpu -p no:cacheprovider $TESTS > "$OUT/gpu_tests.log" 2>&1 &
+  timeout $tlimit python -m pytest -q -raP -m gpu -p no:cacheprovider $TESTS > "$OUT/gpu_tests.log" 2>&1 &
   tests_pid=$!
   [ "${TRAIN_S:-0}" -gt 0 ] || wait $tests_pid
 fi
