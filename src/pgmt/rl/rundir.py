@@ -44,10 +44,9 @@ def git_info(
     top, _ = _git(["rev-parse", "--show-toplevel"], cwd)
     paths: list[str] = []
     if top is not None:
-        cwd = Path(top.strip())
-        if exclude is not None and Path(exclude).resolve().is_relative_to(cwd.resolve()):
-            rel = Path(exclude).resolve().relative_to(cwd.resolve()).as_posix()
-            paths = ["--", ".", f":(exclude){rel}"]
+        cwd = Path(top.strip()).resolve()
+        if exclude is not None and (folder := Path(exclude).resolve()).is_relative_to(cwd):
+            paths = ["--", ".", f":(exclude){folder.relative_to(cwd).as_posix()}"]
     status, status_error = _git(["status", "--porcelain", *paths], cwd)
     diff = ""
     if commit is not None:
