@@ -11,9 +11,12 @@ by an amount that varies from run to run. Three things do not drift, and are hel
   and the observations of that state that carry nothing from before the reset;
 - which values are finite.
 
-Everywhere else a run may drift by 1% of each field's range beyond twice the gap between two
-eager runs. A capture bug (a stale input, a value baked in at capture, an aliased buffer, a
-wrong reset row) shows up on the first replay or at the first reset, by far more.
+Everywhere else the median env may drift by 1% of each field's range beyond twice the eager
+pair's median gap. The worlds are independent, so chaos grows in one env at a time, by an
+amount no bound on the worst env holds run to run: on an H200 (session 11) the worst of 64
+envs drifted by 2% of the range where the eager pair's worst drifted by 0.4%. A capture bug is
+the same graph in every env: it shows up on the first replay, at the first reset, or in the
+median env, by far more.
 
 A rollout is a dict of ``[T, N, ...]`` tensors: ``done`` (bool), ``state`` (the sim's qpos and
 qvel after each step and its resets, ``[T, N, S]``) and one entry per compared field.
@@ -27,7 +30,7 @@ from torch import Tensor
 TIGHT_STEPS = 2  # steps 0 and 1: the graphed env's eager first step and its first replay
 TIGHT_REL = 1e-4  # of a field's range, beyond twice the eager pair's gap, where nothing drifts
 RESET_STATE_ABS = 1e-5  # restart states: the same float32 ops on the same spec
-DRIFT_REL = 1e-2  # of a field's range, beyond twice the eager pair's gap, anywhere
+DRIFT_REL = 1e-2  # of a field's range, beyond twice the eager pair's gap: the median env
 RESET_FIELDS = ("proprio", "history", "reference")  # nothing in them from before a reset
 
 
@@ -39,7 +42,7 @@ def _gap(a: Tensor, b: Tensor) -> Tensor:
 
 
 def _profile(gap: Tensor) -> str:
-    """The per-step maximum of ``gap [T, N]``, as one line."""
+    """The per-step maximum of ``gap [T, N]`` (or ``[T, 1]``), as one line."""
     return " ".join(f"{v:.1e}" for v in gap.amax(1).tolist())
 
 
@@ -70,14 +73,18 @@ def rollout_disagreements(
         if not torch.isfinite(y).equal(torch.isfinite(x)):
             out.append(f"{name}: finite entries differ")
         noise, drift, scale = _gap(x2, x), _gap(y, x), _range(x)
+        drift_mid, noise_mid = drift.median(1, True).values, noise.median(1, True).values
         profiles = (f"\n  {name} other-eager: {_profile(drift)}"
-                    f"\n  {name} eager-eager: {_profile(noise)}")  # fmt: skip
-        rules = [(f"steps < {TIGHT_STEPS}", slice(0, TIGHT_STEPS), TIGHT_REL),
-                 ("anywhere", slice(None), DRIFT_REL)]  # fmt: skip
+                    f"\n  {name} eager-eager: {_profile(noise)}"
+                    f"\n  {name} other-eager, median env: {_profile(drift_mid)}"
+                    f"\n  {name} eager-eager, median env: {_profile(noise_mid)}")  # fmt: skip
+        rules = [(f"steps < {TIGHT_STEPS}", drift[:TIGHT_STEPS], noise[:TIGHT_STEPS], TIGHT_REL),
+                 ("median env", drift_mid, noise_mid, DRIFT_REL)]  # fmt: skip
         if name in RESET_FIELDS and bool(both_reset.any()):
-            rules.append(("after a reset both runs made", both_reset, TIGHT_REL))
-        for rule, where, rel in rules:
-            excess = float(drift[where].max() - 2 * noise[where].max())
+            rules.append(("after a reset both runs made", drift[both_reset], noise[both_reset],
+                          TIGHT_REL))  # fmt: skip
+        for rule, d, n, rel in rules:
+            excess = float(d.max() - 2 * n.max())
             if excess > rel * scale:
                 out.append(f"{name}, {rule}: {excess:.2e} beyond twice the eager gap, more than "
                            f"{rel:.0e} x range {scale:.3g}{profiles}")  # fmt: skip

@@ -104,6 +104,7 @@ def test_cuda_graph_step_equals_the_eager_step(compiled):
     eager, eager2, graphed = rollouts
     assert eager["done"].sum() >= n
     fields = ("reward", "proprio", "history", "privileged", "reference")
-    print(rollout_summary(eager, eager2, graphed, fields))  # shown by pytest -rP (call.sh passes -raP)
+    # printed for the record: pytest shows it with -rP (call.sh passes -raP)
+    print(rollout_summary(eager, eager2, graphed, fields))
     found = rollout_disagreements(eager, eager2, graphed, fields)
     assert not found, "\n".join(found)

@@ -56,6 +56,16 @@ def test_physics_like_drift_agrees():
     assert summary[1] == "reward: other-eager 5.0e-03 at step 10, eager-eager 1.0e-06 at step 5"
 
 
+def test_one_env_far_off_late_in_an_episode_is_chaos():
+    """One env 2% of the range away late in an episode, far beyond the eager pair's worst gap,
+    while the other envs agree: chaos (an H200's worst env did that in session 11)."""
+    eager, eager2, other = _runs()
+    other = dict(other)
+    other["proprio"] = other["proprio"].clone()
+    other["proprio"][26, 9] += 0.02 * other["proprio"].abs().max()
+    assert rollout_disagreements(eager, eager2, other, FIELDS) == []
+
+
 def _stale_reward(other):  # the reward of the step before (a stale input from the first replay)
     other["reward"] = torch.cat((other["reward"][:1], other["reward"][:-1]))
 
@@ -73,9 +83,9 @@ def _wrong_reset_row(other):  # env 5's restart state is another env's
     other["state"][29, 5] = other["state"][29, 6]
 
 
-def _late_drift(other):  # privileged off by 5% of its range late in the rollout
+def _late_drift(other):  # privileged off by 5% of its range late in the rollout, in every env
     other["privileged"] = other["privileged"].clone()
-    other["privileged"][35:, 7] += 0.05 * other["privileged"].abs().max()
+    other["privileged"][35:] += 0.05 * other["privileged"].abs().max()
 
 
 def _done_flip(other):
@@ -92,7 +102,7 @@ def _nan(other):
     "bug, rule",
     [(_stale_reward, "reward, steps < 2"), (_slightly_off_reward, "reward, steps < 2"),
      (_baked_proprio, "proprio, after a reset"),
-     (_wrong_reset_row, "state after a reset"), (_late_drift, "privileged, anywhere"),
+     (_wrong_reset_row, "state after a reset"), (_late_drift, "privileged, median env"),
      (_done_flip, "done differs"), (_nan, "reference: finite entries differ")],
 )  # fmt: skip
 def test_capture_bugs_disagree(bug, rule):

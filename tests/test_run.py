@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import torch
+import yaml
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
@@ -111,6 +112,8 @@ def test_every_row_runs_one_smoke_iteration(row, tmp_path, shared_cache):
     assert Path(summary["checkpoint"]).is_file()
     for name in ("config.yaml", "git.json", "seeds.json", "motion_set.json", "metrics.jsonl"):
         assert (tmp_path / name).is_file(), name
+    saved = yaml.safe_load((tmp_path / "config.yaml").read_text())
+    assert saved["stage"] == saved["env"]["stage"] == saved["trainer"]["stage"] == cfg.stage
     if cfg.stage == "inject":
         assert Path(summary["pretrain_checkpoint"]).parent.parent.parent == shared_cache
 

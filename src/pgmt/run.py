@@ -193,7 +193,8 @@ def train_stage(
     env = build_env(cfg, stage, motions, seed)
     policy = build_policy_for(cfg, env, stage)
     resolved = to_mapping(cfg)
-    resolved["stage"] = stage
+    for section in (resolved, resolved["env"], resolved["trainer"]):  # as built, not the defaults
+        section["stage"] = stage
     if dist_info.is_main:
         write_run_info(run_dir, resolved, cfg.seed, dist_info.world_size)
         (run_dir / "motion_set.json").write_text(json.dumps({

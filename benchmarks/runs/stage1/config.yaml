@@ -397,7 +397,7 @@ trainer:
   max_iterations: 30000
   seed: 0
   stage: pretrain
-  time_budget_s: 335.0
+  time_budget_s: 90.0
   compact_rollout: true
   normalize_observations: true
   normalize_keys: null

@@ -33,7 +33,10 @@ Columns of a row (scene ``flat`` = ``build_scene(None)`` with the stage-1 ``pret
   bytes in use in warp's CUDA mempool after the timed iterations (mujoco-warp allocates its
   Model/Data through warp, which torch does not see; warp can take a custom allocator, but
   that is not done here); device used = total - free of ``torch.cuda.mem_get_info`` after the
-  timed iterations (the whole card: CUDA context, torch's cache, warp's pool, other processes).
+  timed iterations (the whole card: CUDA context, torch's cache, warp's pool, other processes);
+  device before = the same at the start of the PPO part, once the part before it has been
+  freed (what the process holds with nothing of the part built: CUDA context, loaded kernels,
+  the driver's local-memory reserve, and anything an earlier part failed to free).
 
 ``--ppo-worlds`` rows (default on CUDA: terrain at 15,360) time only PPO and memory. A part
 that runs out of memory shows ``OOM`` and the benchmark goes on with the next one; cells not
@@ -75,7 +78,8 @@ PPO_KEYS = ("ppo_env_steps_per_s", "ppo_s_per_iteration", "ppo_collect_s", "ppo_
             "ppo_initial_ratio_error")  # fmt: skip
 PPO_PHASES = ("collect", "advantage", "update")
 """The trainer's ``perf/<phase>_s`` (`pgmt.rl.phases.PhaseClock`: the device's clock on CUDA)."""
-MEMORY_KEYS = ("torch_peak_gib", "torch_reserved_gib", "warp_pool_gib", "device_used_gib")
+MEMORY_KEYS = ("torch_peak_gib", "torch_reserved_gib", "warp_pool_gib", "device_before_gib",
+               "device_used_gib")  # fmt: skip
 COLUMNS: tuple[tuple[str, str, str], ...] = (  # (row key, heading, format)
     ("scene", "scene", "s"),
     ("worlds", "N", "d"),
@@ -91,6 +95,7 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (  # (row key, heading, format)
     ("torch_peak_gib", "torch peak GiB", ".2f"),
     ("torch_reserved_gib", "torch reserved GiB", ".2f"),
     ("warp_pool_gib", "warp pool GiB", ".2f"),
+    ("device_before_gib", "device before GiB", ".2f"),
     ("device_used_gib", "device used GiB", ".2f"),
 )
 
@@ -337,7 +342,9 @@ def measure_ppo(ctx: Context, scene: str, n: int) -> dict[str, Any]:
     stage = SCENES[scene]
     cfg = with_num_envs(ctx.run_cfg, n)
     motions = ctx.ppo_motions
+    before = None
     if dev.type == "cuda":
+        before = device_used_gib(dev)
         torch.cuda.reset_peak_memory_stats(dev)
     t0 = time.perf_counter()
     torch.manual_seed(cfg.seed)
@@ -377,6 +384,7 @@ def measure_ppo(ctx: Context, scene: str, n: int) -> dict[str, Any]:
             out["torch_reserved_gib"] = torch.cuda.max_memory_reserved(dev) / GIB
             warp = warp_pool_used_gib(dev)
             out["warp_pool_gib"] = "n/a" if warp is None else warp
+            out["device_before_gib"] = before
             out["device_used_gib"] = device_used_gib(dev)
         if a.profile_ppo:  # after the timing and memory figures, which it would disturb
             from pgmt.bench.profile import profile_steps
@@ -571,7 +579,7 @@ def targets_block(rows: list[dict[str, Any]]) -> str:
     text = verdict(value, 15.0, True, " GiB", ".2f")
     if not isinstance(value, str):
         labels = {"torch_peak_gib": "torch", "torch_reserved_gib": "torch reserved",
-                  "warp_pool_gib": "warp"}  # fmt: skip
+                  "warp_pool_gib": "warp", "device_before_gib": "before the part"}  # fmt: skip
         parts = [f"{label} {format(v, '.2f')} GiB" for k, label in labels.items()
                  if not isinstance(v := _find(rows, "terrain", 15360, k), str)]  # fmt: skip
         text += f" [device used; {', '.join(parts)}]" if parts else " [device used]"
@@ -617,7 +625,8 @@ def format_report(
         "mempool after the timed iterations (mujoco-warp's Model/Data, invisible to torch; n/a: "
         "warp's mempool is off); "
         "device used = total - free (torch.cuda.mem_get_info) after the timed iterations, the "
-        "whole card (CUDA context, torch cache, warp pool, other processes).",
+        "whole card (CUDA context, torch cache, warp pool, other processes); device before = "
+        "the same at the start of the part, with the parts before it freed.",
         "",
     ]
     report = "\n".join(header) + "\n" + format_table(rows) + "\n\n" + targets_block(rows) + "\n"

@@ -118,11 +118,11 @@ hydra:
     - trainer.wandb=false
     - trainer.progress_bar=false
     - trainer.save_every=25
-    - trainer.time_budget_s=335
+    - trainer.time_budget_s=90
   job:
     name: run
     chdir: false
-    override_dirname: device=cuda,stage=pretrain,trainer.progress_bar=false,trainer.save_every=25,trainer.time_budget_s=335,trainer.wandb=false
+    override_dirname: device=cuda,stage=pretrain,trainer.progress_bar=false,trainer.save_every=25,trainer.time_budget_s=90,trainer.wandb=false
     id: ???
     num: ???
     config_name: config

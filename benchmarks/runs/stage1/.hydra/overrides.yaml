@@ -3,4 +3,4 @@
 - trainer.wandb=false
 - trainer.progress_bar=false
 - trainer.save_every=25
-- trainer.time_budget_s=335
+- trainer.time_budget_s=90
