@@ -61,8 +61,8 @@ def test_cpu_table(tmp_path, capsys):
         assert ppo == pytest.approx(4 * 24 / s_iter, rel=5e-3, abs=1.0)
         collect, learn = _number(r[col["of which collect s"]]), _number(r[col["GAE + update s"]])
         assert collect > 0 and learn > 0 and collect + learn <= s_iter + 2e-3  # printed to 1 ms
-        memory = ("torch peak GiB", "torch reserved GiB", "warp pool GiB", "device before GiB",
-                  "device used GiB")  # fmt: skip
+        memory = ("torch peak GiB", "of which timed iterations GiB", "torch reserved GiB",
+                  "warp pool GiB", "device before GiB", "device used GiB")  # fmt: skip
         for name in memory:
             assert r[col[name]] == "not run"  # no GPU memory on the CPU
     rows = [json.loads(ln) for ln in text.splitlines() if ln.startswith("{")]
@@ -127,6 +127,7 @@ def test_targets_block_met_and_missed():
             15360,
             ppo_s_per_iteration=2.5,
             torch_peak_gib=9.0,
+            torch_timed_peak_gib=6.5,
             torch_reserved_gib=11.0,
             warp_pool_gib=4.0,
             device_before_gib=0.75,
@@ -142,8 +143,8 @@ def test_targets_block_met_and_missed():
     assert lines[4].endswith(": 2.500 s: met (limit 3.000 s)")
     assert "16.50 GiB: missed by 1.50 GiB (limit 15.00 GiB)" in lines[5]
     assert (
-        "torch 9.00 GiB, torch reserved 11.00 GiB, warp 4.00 GiB, before the part 0.75 GiB"
-        in lines[5]
+        "torch 9.00 GiB, torch in the timed iterations 6.50 GiB, torch reserved 11.00 GiB, "
+        "warp 4.00 GiB, before the part 0.75 GiB" in lines[5]
     )
     rows[2]["ppo_s_per_iteration"] = "OOM"
     assert scale.targets_block(rows).splitlines()[4].endswith(": OOM")

@@ -14,8 +14,15 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from pgmt.config import ConfigError
-from pgmt.run import conf_dir, resolve_hardware, run
-from pgmt.runconfig import RETIRED_KEYS, default_mapping, parse, parse_saved, pretrain_key
+from pgmt.run import ALLOC_CONF_VAR, apply_cuda_alloc_conf, conf_dir, resolve_hardware, run
+from pgmt.runconfig import (
+    RETIRED_KEYS,
+    RunConfig,
+    default_mapping,
+    parse,
+    parse_saved,
+    pretrain_key,
+)
 
 ROWS = sorted(p.stem for p in (conf_dir() / "ablation").glob("*.yaml"))
 
@@ -68,6 +75,24 @@ def test_unknown_keys_and_values_fail_with_a_clear_message():
         _compose(["task=eval"])
     with pytest.raises(ConfigError, match="matmul_precision='medium'.*'highest', 'high'"):
         _compose(["matmul_precision=medium"])
+
+
+def test_cuda_alloc_conf_is_set_before_cuda_starts_unless_the_environment_sets_it(monkeypatch):
+    env = {}
+    assert apply_cuda_alloc_conf("expandable_segments:True", env) == "expandable_segments:True"
+    assert env == {ALLOC_CONF_VAR: "expandable_segments:True"}
+    mine = {ALLOC_CONF_VAR: "expandable_segments:False"}
+    assert apply_cuda_alloc_conf("expandable_segments:True", mine) == "expandable_segments:False"
+    assert mine == {ALLOC_CONF_VAR: "expandable_segments:False"}
+    none = {}
+    assert apply_cuda_alloc_conf(None, none) is None and none == {}
+    assert RunConfig().cuda_alloc_conf == "expandable_segments:True"
+    monkeypatch.setattr(torch.cuda, "is_initialized", lambda: True)
+    with pytest.raises(RuntimeError, match="CUDA has already started.*cuda_alloc_conf=null"):
+        apply_cuda_alloc_conf("expandable_segments:True", {})
+    assert (
+        apply_cuda_alloc_conf("expandable_segments:True", dict(mine)) == "expandable_segments:False"
+    )
 
 
 def test_resolve_hardware_sets_the_float32_matmul_precision():

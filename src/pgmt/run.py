@@ -14,6 +14,7 @@ import hashlib
 import json
 import logging
 import os
+from collections.abc import MutableMapping
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +46,25 @@ def conf_dir() -> Path:
 
 
 # ---------------------------------------------------------------------------- hardware
+ALLOC_CONF_VAR = "PYTORCH_CUDA_ALLOC_CONF"
+
+
+def apply_cuda_alloc_conf(conf: str | None, environ: MutableMapping[str, str]) -> str | None:
+    """Set ``conf`` as torch's CUDA allocator settings in ``environ`` unless the variable is
+    already set there; returns the settings in effect (None: torch's defaults). Torch reads
+    them once, when CUDA starts, so a change after that is refused."""
+    current = environ.get(ALLOC_CONF_VAR)
+    if current is not None or conf is None:
+        return current
+    if torch.cuda.is_initialized():
+        raise RuntimeError(
+            f"cuda_alloc_conf={conf!r} cannot take effect: CUDA has already started in this "
+            f"process; set {ALLOC_CONF_VAR} before it starts, or pass cuda_alloc_conf=null"
+        )
+    environ[ALLOC_CONF_VAR] = conf
+    return conf
+
+
 def resolve_hardware(cfg: RunConfig) -> RunConfig:
     """Fill in ``device``, ``backend``, ``num_envs`` and budgets from what the machine has;
     set torch's float32 matmul precision."""
@@ -368,6 +388,10 @@ def run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
     # Tiny observation values (decaying buffers, near-zero velocities) become subnormal floats,
     # which make CPU matmuls and elementwise kernels 10-50x slower; flush them to zero.
     torch.set_flush_denormal(True)
+    on_cuda = cfg.device.startswith("cuda") or (cfg.device == "auto" and torch.cuda.is_available())
+    if on_cuda:  # before the session below starts CUDA (torchrun: set_device)
+        alloc = apply_cuda_alloc_conf(cfg.cuda_alloc_conf, os.environ)
+        log.info("CUDA allocator settings (%s): %s", ALLOC_CONF_VAR, alloc or "torch's defaults")
     # under torchrun: gloo for a CPU run, else NCCL where CUDA is (the session's default)
     backend = "gloo" if cfg.device == "cpu" else None
     with distributed_session(backend) as info:  # nothing without torchrun

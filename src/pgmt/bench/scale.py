@@ -27,7 +27,10 @@ Columns of a row (scene ``flat`` = ``build_scene(None)`` with the stage-1 ``pret
   collect (the rollout: env steps and acting) and GAE + update, the trainer's
   ``perf/<phase>_s`` (on CUDA the device's clock, `pgmt.rl.phases.PhaseClock`).
 - memory (CUDA, the PPO part of the row): torch peak = ``torch.cuda.max_memory_allocated``
-  since ``reset_peak_memory_stats`` at the start of the PPO part (torch tensors only); torch
+  since ``reset_peak_memory_stats`` at the start of the PPO part (torch tensors only: env and
+  trainer built, the warm-up iteration, the timed ones); of which timed iterations = the same
+  over the timed iterations alone (steady training, without the build's and the first
+  iteration's one-off peaks: compilation, graph capture); torch
   reserved = ``torch.cuda.max_memory_reserved`` over the same span (what torch's caching
   allocator held: tensors plus cached, possibly fragmented blocks); warp =
   bytes in use in warp's CUDA mempool after the timed iterations (mujoco-warp allocates its
@@ -52,6 +55,7 @@ import datetime
 import gc
 import json
 import math
+import os
 import shlex
 import sys
 import tempfile
@@ -78,8 +82,8 @@ PPO_KEYS = ("ppo_env_steps_per_s", "ppo_s_per_iteration", "ppo_collect_s", "ppo_
             "ppo_initial_ratio_error")  # fmt: skip
 PPO_PHASES = ("collect", "advantage", "update")
 """The trainer's ``perf/<phase>_s`` (`pgmt.rl.phases.PhaseClock`: the device's clock on CUDA)."""
-MEMORY_KEYS = ("torch_peak_gib", "torch_reserved_gib", "warp_pool_gib", "device_before_gib",
-               "device_used_gib")  # fmt: skip
+MEMORY_KEYS = ("torch_peak_gib", "torch_timed_peak_gib", "torch_reserved_gib", "warp_pool_gib",
+               "device_before_gib", "device_used_gib")  # fmt: skip
 COLUMNS: tuple[tuple[str, str, str], ...] = (  # (row key, heading, format)
     ("scene", "scene", "s"),
     ("worlds", "N", "d"),
@@ -93,6 +97,7 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (  # (row key, heading, format)
     ("ppo_learn_s", "GAE + update s", ".3f"),
     ("ppo_initial_ratio_error", "PPO ratio error", ".1e"),
     ("torch_peak_gib", "torch peak GiB", ".2f"),
+    ("torch_timed_peak_gib", "of which timed iterations GiB", ".2f"),
     ("torch_reserved_gib", "torch reserved GiB", ".2f"),
     ("warp_pool_gib", "warp pool GiB", ".2f"),
     ("device_before_gib", "device before GiB", ".2f"),
@@ -233,6 +238,14 @@ def release_memory(device: torch.device) -> None:
         wp.set_mempool_release_threshold(d, keep)
 
 
+def _torch_peaks_gib(device: torch.device) -> tuple[float, float]:
+    """``(allocated, reserved)`` peaks (GiB) since torch's last peak reset (0 off CUDA)."""
+    if device.type != "cuda":
+        return 0.0, 0.0
+    return (torch.cuda.max_memory_allocated(device) / GIB,
+            torch.cuda.max_memory_reserved(device) / GIB)  # fmt: skip
+
+
 def device_used_gib(device: torch.device) -> float:
     free, total = torch.cuda.mem_get_info(device)
     return (total - free) / GIB
@@ -293,10 +306,12 @@ def make_context(args: argparse.Namespace, tmp_dir: Path) -> Context:
     """Resolve the device and build the PPO ``RunConfig`` (training defaults, no wandb/bar)."""
     from pgmt.envs.config import EnvConfig, RecoveryConfig
     from pgmt.rl.config import PPOConfig, TrainerConfig
-    from pgmt.run import resolve_hardware
+    from pgmt.run import apply_cuda_alloc_conf, resolve_hardware
     from pgmt.runconfig import RunConfig
 
     device, backend = resolve_device(args.device, args.backend)
+    if device != "cpu":  # as pgmt.run does, before CUDA starts
+        apply_cuda_alloc_conf(RunConfig.cuda_alloc_conf, os.environ)
     trainer = TrainerConfig(wandb=False, progress_bar=False, steps_per_env=args.steps_per_env,
                             compile_model=args.compile_model)  # fmt: skip
     ppo = PPOConfig(micro_batches=args.micro_batches)
@@ -358,6 +373,9 @@ def measure_ppo(ctx: Context, scene: str, n: int) -> dict[str, Any]:
     try:
         trainer.iterate()  # warm-up: collector, first reset, CUDA graphs, allocator
         build_s = time.perf_counter() - t0
+        build_peaks = _torch_peaks_gib(dev)
+        if dev.type == "cuda":
+            torch.cuda.reset_peak_memory_stats(dev)  # the timed iterations' own peaks from here
         wall, reported, ratio_error = [], [], []
         phases: dict[str, list[float]] = {name: [] for name in PPO_PHASES}
         for _ in range(a.ppo_iters):
@@ -380,8 +398,10 @@ def measure_ppo(ctx: Context, scene: str, n: int) -> dict[str, Any]:
         out["ppo_learn_s"] = out["ppo_advantage_s"] + out["ppo_update_s"]
         out["ppo_env_steps_per_s"] = n * a.steps_per_env / out["ppo_s_per_iteration"]
         if dev.type == "cuda":
-            out["torch_peak_gib"] = torch.cuda.max_memory_allocated(dev) / GIB
-            out["torch_reserved_gib"] = torch.cuda.max_memory_reserved(dev) / GIB
+            timed_peaks = _torch_peaks_gib(dev)
+            out["torch_peak_gib"] = max(build_peaks[0], timed_peaks[0])
+            out["torch_timed_peak_gib"] = timed_peaks[0]
+            out["torch_reserved_gib"] = max(build_peaks[1], timed_peaks[1])
             warp = warp_pool_used_gib(dev)
             out["warp_pool_gib"] = "n/a" if warp is None else warp
             out["device_before_gib"] = before
@@ -498,6 +518,9 @@ def header_info(args: argparse.Namespace, ctx: Context) -> dict[str, Any]:
             else "recovery curriculum off"
         ),
         "cuda_graphs": bool(args.cuda_graphs and cuda),
+        "alloc_conf": (os.environ.get("PYTORCH_CUDA_ALLOC_CONF") or "torch's defaults")
+        if cuda
+        else None,
         "versions": {"torch": torch.__version__, "mujoco": _version("mujoco"),
                      "mujoco_warp": _version("mujoco_warp"), "warp": _version("warp-lang")},
     }  # fmt: skip
@@ -578,7 +601,8 @@ def targets_block(rows: list[dict[str, Any]]) -> str:
     value = _find(rows, "terrain", 15360, "device_used_gib")
     text = verdict(value, 15.0, True, " GiB", ".2f")
     if not isinstance(value, str):
-        labels = {"torch_peak_gib": "torch", "torch_reserved_gib": "torch reserved",
+        labels = {"torch_peak_gib": "torch", "torch_timed_peak_gib": "torch in the timed iterations",
+                  "torch_reserved_gib": "torch reserved",
                   "warp_pool_gib": "warp", "device_before_gib": "before the part"}  # fmt: skip
         parts = [f"{label} {format(v, '.2f')} GiB" for k, label in labels.items()
                  if not isinstance(v := _find(rows, "terrain", 15360, k), str)]  # fmt: skip
@@ -600,7 +624,12 @@ def format_report(
         f"{v['mujoco']}, mujoco-warp {v['mujoco_warp']}, warp {v['warp']}.",
         f"- Timing: {info['timing']}. Env step in CUDA graphs: "
         f"{'yes' if info['cuda_graphs'] else 'no'}. Env step compiled (env.compile): "
-        f"{'yes' if args.compile else 'no'}.",
+        f"{'yes' if args.compile else 'no'}."
+        + (
+            f" CUDA allocator settings (PYTORCH_CUDA_ALLOC_CONF): {info['alloc_conf']}."
+            if info.get("alloc_conf")
+            else ""
+        ),  # fmt: skip
         f"- raw/env: flat = `build_scene(None)` + stage `pretrain` env, terrain = "
         f"`generate_terrain(TerrainConfig(), seed=0)` + stage `inject` env; gain scale "
         f"{args.gain_scale:g}, randomisation on, {args.motions} motions, zero actions; fastest of "
@@ -619,7 +648,9 @@ def format_report(
         "Collect / GAE + update: the iteration's phases (trainer perf/<phase>_s; CUDA: timed by "
         "CUDA events on the device's clock).",
         "- Memory (CUDA; the PPO part of the row): torch peak = torch.cuda.max_memory_allocated "
-        "since the part began (torch tensors only); torch reserved = "
+        "since the part began (torch tensors only), of which timed iterations = the same over "
+        "the timed iterations alone (no build, compile or first-iteration peaks); torch "
+        "reserved = "
         "torch.cuda.max_memory_reserved over the same span (tensors + the allocator's cache); "
         "warp pool = bytes in use in warp's CUDA "
         "mempool after the timed iterations (mujoco-warp's Model/Data, invisible to torch; n/a: "
