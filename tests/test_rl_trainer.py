@@ -10,7 +10,7 @@ import pytest
 import torch
 import yaml
 
-from pgmt.rl.checkpoint import load_checkpoint
+from pgmt.rl.checkpoint import load_checkpoint, save_checkpoint
 from pgmt.rl.config import PPOConfig, TrainerConfig
 from pgmt.rl.logger import FIXED_METRICS, read_metrics
 from pgmt.rl.rundir import write_run_info
@@ -26,14 +26,17 @@ def _one_thread():
     torch.set_num_threads(threads)
 
 
-def _trainer(run_dir, hidden: int = 32, stage: str = "stage1", **cfg) -> Trainer:
+def _trainer(
+    run_dir, hidden: int = 32, stage: str = "stage1", ppo: PPOConfig | None = None, **cfg
+) -> Trainer:
     torch.manual_seed(0)
     env = ToyReachEnv(16, seed=0)
     actor, critic = make_toy_actor_critic(env, hidden=hidden)
     options = dict(seed=0, max_iterations=10, save_every=2, steps_per_env=8, stage=stage)
     options.update(wandb=False, progress_bar=False, plot_every=2)
     options.update(cfg)
-    return Trainer(env, actor, critic, PPOConfig(), TrainerConfig(**options), run_dir, {"k": 1})
+    ppo = ppo or PPOConfig()
+    return Trainer(env, actor, critic, ppo, TrainerConfig(**options), run_dir, {"k": 1})
 
 
 def test_resume_gives_the_same_next_update(tmp_path):
@@ -243,9 +246,24 @@ def test_warm_start_takes_weights_and_shared_normaliser_stats_only(tmp_path):
     torch.testing.assert_close(
         second.normalizer.obs__proprio__mean, first.normalizer.obs__proprio__mean
     )
-    assert second.iteration == 0 and second.ppo.lr == PPOConfig().lr
+    assert second.iteration == 0
     second.train(1)
     assert load_checkpoint(checkpoint_path(tmp_path / "s2", 1))["stage"] == "stage2"
+
+
+@pytest.mark.parametrize("carry", [True, False])
+def test_warm_start_begins_at_the_checkpoints_learning_rate(tmp_path, carry):
+    first = _trainer(tmp_path / "s1")
+    first.train(2)
+    state = load_checkpoint(checkpoint_path(tmp_path / "s1", 2))
+    state["ppo"]["lr"] = 3e-4  # where a long stage 1 had settled, far from the fresh 1e-3
+    save_checkpoint(tmp_path / "settled.pt", state)
+    second = _trainer(tmp_path / "s2", stage="stage2", ppo=PPOConfig(warm_start_lr=carry))
+    second.warm_start(tmp_path / "settled.pt", lambda model, s: model.load_state_dict(s))
+    expected = 3e-4 if carry else PPOConfig().lr
+    assert second.ppo.lr == expected
+    assert {g["lr"] for g in second.ppo.optimizer.param_groups} == {expected}
+    assert all(not s for s in second.ppo.optimizer.state.values())  # Adam's moments fresh
 
 
 def test_model_argument_must_own_actor_and_critic_parameters(tmp_path):

@@ -255,6 +255,8 @@ def train_stage(
             model.load_state_dict(injected.state_dict())
 
         trainer.warm_start(init_checkpoint, load_stage1)
+        log.info("%s: learning rate %.3g at the start (ppo.warm_start_lr=%s)",
+                 stage, trainer.ppo.lr, cfg.ppo.warm_start_lr)  # fmt: skip
     reason = trainer.train()
     trainer.close()
     final = latest_checkpoint(run_dir)

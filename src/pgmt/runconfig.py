@@ -151,7 +151,8 @@ def parse_saved(mapping: Mapping[str, Any]) -> RunConfig:
 
 # keys that change how a stage-1 run is executed, logged or checkpointed, not what it learns
 _UNSHAPING_ENV_KEYS = ("stage", "cuda_graphs", "compile")
-_UNSHAPING_PPO_KEYS = ("micro_batches",)  # the same update to float rounding
+# micro_batches: the same update to float rounding; warm_start_lr: stage 1 starts fresh
+_UNSHAPING_PPO_KEYS = ("micro_batches", "warm_start_lr")
 _UNSHAPING_TRAINER_KEYS = ("stage", "time_budget_s", "save_every", "plot_every", "progress_bar",
                            "wandb", "wandb_project", "compile_model")  # fmt: skip
 

@@ -210,14 +210,18 @@ class PPOUpdate:
         ev = 1.0 - resid / flat_target.var(0, correction=0).clamp_min(1e-8)
         return {"ppo/explained_variance": ev.mean().item()}
 
+    def set_lr(self, lr: float) -> None:
+        """The learning rate of every parameter group, clamped to ``[lr_min, lr_max]``."""
+        self.lr = min(self.cfg.lr_max, max(self.cfg.lr_min, float(lr)))
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.lr
+
     def _adapt_lr(self, kl: float) -> None:
         cfg = self.cfg
         if kl > 2.0 * cfg.desired_kl:
-            self.lr = max(cfg.lr_min, self.lr / cfg.lr_factor)
+            self.set_lr(self.lr / cfg.lr_factor)
         elif 0.0 < kl < 0.5 * cfg.desired_kl:
-            self.lr = min(cfg.lr_max, self.lr * cfg.lr_factor)
-        for group in self.optimizer.param_groups:
-            group["lr"] = self.lr
+            self.set_lr(self.lr * cfg.lr_factor)
 
     def _accumulate_gradients(
         self, flat: TensorDictBase, index: torch.Tensor, names: tuple[str, ...]

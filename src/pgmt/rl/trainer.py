@@ -320,7 +320,8 @@ class Trainer:
         path: str | Path,
         load_model: Callable[[nn.Module, dict[str, torch.Tensor]], None],
     ) -> dict[str, Any]:
-        """Start a new stage from another stage's checkpoint (counters and optimiser fresh).
+        """Start a new stage from another stage's checkpoint (counters and optimiser moments
+        fresh; the learning rate the checkpoint's, with ``ppo.warm_start_lr``).
 
         ``load_model(model, state)`` copies the checkpoint's model state into ``self.model``
         (e.g. stage-1 weights into a stage-2 model that adds a terrain encoder and a value
@@ -334,6 +335,9 @@ class Trainer:
         broadcast_module(self.model)
         if self.normalizer is not None and state.get("normalizer") is not None:
             self.normalizer.load_matching(state["normalizer"])
+        lr = (state.get("ppo") or {}).get("lr")
+        if self.ppo.cfg.warm_start_lr and lr is not None:
+            self.ppo.set_lr(lr)
         return state
 
     # ------------------------------------------------------------------ loop
