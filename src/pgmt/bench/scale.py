@@ -261,6 +261,7 @@ class Context:
     backend: str
     run_cfg: Any  # pgmt.runconfig.RunConfig after resolve_hardware
     tmp_dir: Path
+    alloc_conf: str | None = None  # CUDA allocator settings in effect (None: torch's defaults)
     terrain: Any = None
     _bench_motions: Any = None
     _ppo_motions: Any = None
@@ -310,8 +311,9 @@ def make_context(args: argparse.Namespace, tmp_dir: Path) -> Context:
     from pgmt.runconfig import RunConfig
 
     device, backend = resolve_device(args.device, args.backend)
+    alloc_conf = None
     if device != "cpu":  # as pgmt.run does, before CUDA starts
-        apply_cuda_alloc_conf(RunConfig.cuda_alloc_conf, os.environ)
+        alloc_conf = apply_cuda_alloc_conf(RunConfig.cuda_alloc_conf, os.environ)
     trainer = TrainerConfig(wandb=False, progress_bar=False, steps_per_env=args.steps_per_env,
                             compile_model=args.compile_model)  # fmt: skip
     ppo = PPOConfig(micro_batches=args.micro_batches)
@@ -322,7 +324,7 @@ def make_context(args: argparse.Namespace, tmp_dir: Path) -> Context:
                     trainer=trainer, ppo=ppo, env=env)  # fmt: skip
     cfg = resolve_hardware(cfg)
     return Context(args=args, device=torch.device(cfg.device), backend=cfg.backend,
-                   run_cfg=cfg, tmp_dir=tmp_dir)  # fmt: skip
+                   run_cfg=cfg, tmp_dir=tmp_dir, alloc_conf=alloc_conf)  # fmt: skip
 
 
 # ---------------------------------------------------------------------------- cells
@@ -518,9 +520,7 @@ def header_info(args: argparse.Namespace, ctx: Context) -> dict[str, Any]:
             else "recovery curriculum off"
         ),
         "cuda_graphs": bool(args.cuda_graphs and cuda),
-        "alloc_conf": (os.environ.get("PYTORCH_CUDA_ALLOC_CONF") or "torch's defaults")
-        if cuda
-        else None,
+        "alloc_conf": (ctx.alloc_conf or "torch's defaults") if cuda else None,
         "versions": {"torch": torch.__version__, "mujoco": _version("mujoco"),
                      "mujoco_warp": _version("mujoco_warp"), "warp": _version("warp-lang")},
     }  # fmt: skip
