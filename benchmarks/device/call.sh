@@ -4,8 +4,8 @@
 #   TESTS=all BENCH="env" TRAIN_S=240 bash benchmarks/device/call.sh
 # TESTS: gpu-marked tests (`all`: every one under tests/, or test files; beside the training
 # when TRAIN_S is set).
-# BENCH: benchmarks (env, env-eager, env-compile, env-profile, policy, scale-flat,
-# scale-terrain);
+# BENCH: benchmarks (env, env-eager, env-compile, env-profile, policy, memory, scale-flat,
+# scale-terrain); MEMORY_ARGS: `bench memory` options;
 # SCALE_ARGS: extra `bench scale` options (e.g. "--worlds 8192").
 # TRAIN_S > 0 trains for that many seconds, resuming RUN when it holds a checkpoint; STAGE and
 # EXTRA pass a stage and extra Hydra overrides; LAUNCH is the launcher (default `python`, e.g.
@@ -41,6 +41,8 @@ for b in ${BENCH:-}; do
                       "--batch 92160 --compile"; do
            timeout 150 python -m pgmt.bench policy --device cuda $extra
          done > "$OUT/bench_policy.txt" 2>&1; cat "$OUT/bench_policy.txt" ;;
+    memory) timeout 300 python -m pgmt.bench memory ${MEMORY_ARGS:-} --out "$OUT/bench_memory.md" \
+              > "$OUT/bench_memory.log" 2>&1; tail -20 "$OUT/bench_memory.log" ;;
     scale-*) timeout 400 python -m pgmt.bench scale --scenes "${b#scale-}" ${SCALE_ARGS:-} \
                --out "$OUT/bench_${b}.md" > "$OUT/bench_${b}.log" 2>&1; tail -30 "$OUT/bench_${b}.log" ;;
   esac

@@ -17,6 +17,8 @@ SUBCOMMANDS: dict[str, str] = {
     "env-steps/s, s/iteration and GPU memory, with the targets",
     "scaling": "data-parallel scaling from training runs on 1 and G GPUs: env-steps/s per "
     "GPU, efficiency, s/iteration, peak memory per GPU, parameter spread across ranks",
+    "memory": "where the card's memory goes while the PPO trainer is built and runs: device "
+    "used, torch, warp's pool, what is outside both, the driver's local-memory reserve",
     "policy": "one PPO minibatch through the stage-1/stage-2 policy: forward and "
     "forward+backward time, memory saved for the backward pass",
 }
