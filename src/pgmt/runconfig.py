@@ -86,8 +86,8 @@ class RunConfig:
     elevation: ElevationConfig = field(default_factory=ElevationConfig)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     sim: SimConfig = field(default_factory=SimConfig)
-    """Backend options (``nthread``, ``nconmax``, ``njmax``, ``use_cuda_graph``); backend,
-    device, world count and decimation come from the run and the env config."""
+    """Backend options (``nthread``, ``nconmax``, ``njmax``, ``nccdmax``, ``use_cuda_graph``);
+    backend, device, world count and decimation come from the run and the env config."""
     env: EnvConfig = field(default_factory=EnvConfig)
     model: PolicyConfig = field(default_factory=PolicyConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)

@@ -43,7 +43,7 @@ def make_sim(
         num_worlds: number of worlds N.
         device: torch device of inputs and read-outs (``"cuda"`` only with mjwarp).
         decimation: physics substeps per `BatchedSim.step`.
-        **opts: backend options: ``nthread`` (mujoco); ``nconmax``, ``njmax``,
+        **opts: backend options: ``nthread`` (mujoco); ``nconmax``, ``njmax``, ``nccdmax``,
             ``use_cuda_graph`` (mjwarp). Options of the other backend are ignored, so one
             `SimConfig` serves both.
     """
@@ -55,11 +55,11 @@ def make_sim(
     elif backend == "mjwarp":
         from pgmt.sim.mjwarp_backend import MjwarpSim
 
-        keys = {"nconmax", "njmax", "use_cuda_graph"}
+        keys = {"nconmax", "njmax", "nccdmax", "use_cuda_graph"}
         cls = MjwarpSim
     else:
         raise ValueError(f"unknown sim backend {backend!r}; valid backends: {list(BACKENDS)}")
-    known = {"nthread", "nconmax", "njmax", "use_cuda_graph"}
+    known = {"nthread", "nconmax", "njmax", "nccdmax", "use_cuda_graph"}
     unknown = set(opts) - known
     if unknown:
         raise ValueError(f"unknown make_sim options {sorted(unknown)}; valid: {sorted(known)}")

@@ -36,6 +36,13 @@ class SimConfig:
     njmax: int = 192
     """mjwarp backend: constraint rows allocated per world (mujoco-warp warns on overflow)."""
 
+    nccdmax: int | None = 16
+    """mjwarp backend: convex-collision (GJK/EPA) slots per world, pooled over the worlds, for
+    each pair of geom types (None: mujoco-warp's default, ``nconmax``). Its EPA scratch is about
+    5 KB a slot (0.23 GiB per 1024 worlds at 48 slots), held by the captured step. An overflow
+    drops that collision and mujoco-warp prints a warning; the stage-2 terrain with every robot
+    falling needs about 6 (``tests/test_sim_ccd_slots.py``, `benchmarks/RESULTS.md`)."""
+
     use_cuda_graph: bool = True
     """mjwarp backend on CUDA: replay the decimation substeps as one captured CUDA graph."""
 
@@ -48,5 +55,6 @@ class SimConfig:
             "nthread": self.nthread,
             "nconmax": self.nconmax,
             "njmax": self.njmax,
+            "nccdmax": self.nccdmax,
             "use_cuda_graph": self.use_cuda_graph,
         }

@@ -26,6 +26,7 @@ from torch import Tensor
 
 from pgmt.selection import put
 from pgmt.sim.base import BATCHED_MODEL_FIELDS, BatchedSim
+from pgmt.sim.config import SimConfig
 
 wp.config.quiet = True  # no banner on init
 wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)  # no per-kernel load lines
@@ -44,6 +45,7 @@ class MjwarpSim(BatchedSim):
         decimation: int = 4,
         nconmax: int = 48,
         njmax: int = 192,
+        nccdmax: int | None = SimConfig.nccdmax,
         use_cuda_graph: bool = True,
     ):
         tdev = torch.device(device)
@@ -57,8 +59,11 @@ class MjwarpSim(BatchedSim):
         for name, value in (("nconmax", nconmax), ("njmax", njmax)):
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive int, got {value!r}")
+        if nccdmax is not None and (not isinstance(nccdmax, int) or not 1 <= nccdmax <= nconmax):
+            raise ValueError(f"nccdmax must be None or an int in [1, nconmax={nconmax}], "
+                             f"got {nccdmax!r}")  # fmt: skip
         super().__init__(model, num_worlds, tdev, decimation)
-        self.nconmax, self.njmax = nconmax, njmax
+        self.nconmax, self.njmax, self.nccdmax = nconmax, njmax, nccdmax
         wp.init()
         self._wp_device = wp.device_from_torch(tdev)
         self.use_cuda_graph = bool(use_cuda_graph) and self._wp_device.is_cuda
@@ -75,7 +80,8 @@ class MjwarpSim(BatchedSim):
             self._m.opt.warn_overflow = int(self._m.opt.warn_overflow) & ~int(capped)
             data = mujoco.MjData(model)
             mujoco.mj_forward(model, data)
-            self._d = mjw.put_data(model, data, nworld=num_worlds, nconmax=nconmax, njmax=njmax)
+            self._d = mjw.put_data(model, data, nworld=num_worlds, nconmax=nconmax, njmax=njmax,
+                                   nccdmax=nccdmax)  # fmt: skip
         d = self._d
         view = wp.to_torch
         self._views: dict[str, Tensor] = {
