@@ -626,6 +626,9 @@ class TrackingEnv(EnvBase):
         )  # fmt: skip
         if capture:
             self._graphs = self._capture_segments()
+            # the eager step's freed blocks stay cached for the side stream, which never runs
+            # again: give them back once, or they sit in torch's cache for the whole run
+            torch.cuda.empty_cache()
         return out
 
     def _run_segments(self, graphs: dict | None) -> None:
