@@ -17,8 +17,8 @@ def test_local_reserve_is_one_frame_per_resident_thread():
 
 def test_table_growth_outside_and_reserve():
     shots = [
-        Snapshot("context", 0.50, 0.0, 0.0, 0.0, 1024),
-        Snapshot("env built", 3.00, 1.00, 1.25, 1.50, 8192),
+        Snapshot("context", 0.50, 0.0, 0.0, 0.0, 1024, 0.0, 0.0),
+        Snapshot("env built", 3.00, 1.00, 1.25, 1.50, 8192, 1.75, 0.125),
         Snapshot("trained", 9.75, 4.00, 6.00, 1.50, None),
     ]
     rows = format_table(shots, sm_count=2, threads_per_sm=1024).splitlines()[2:]
@@ -26,9 +26,10 @@ def test_table_growth_outside_and_reserve():
     # growth since the row before; outside = used - torch reserved - warp pool
     assert [c[2] for c in cells] == ["+0.50", "+2.50", "+6.75"]
     assert [c[6] for c in cells] == ["0.50", "0.25", "2.25"]
-    # stack KiB, then the reserve: 8192 B x 2 SMs x 1024 threads = 16 MiB = 0.015625 GiB
-    assert cells[1][7:] == ["8.0", "0.02"]
-    assert cells[2][7:] == ["n/a", "n/a"]
+    # the driver's pools as given; stack KiB, then the reserve: 8192 B x 2 SMs x 1024 threads
+    # = 16 MiB = 0.015625 GiB; n/a where the driver gave no figure
+    assert cells[1][7:] == ["1.75", "0.12", "8.0", "0.02"]
+    assert cells[2][7:] == ["n/a", "n/a", "n/a", "n/a"]
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="the refusal is for machines without CUDA")

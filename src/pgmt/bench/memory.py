@@ -1,7 +1,8 @@
 """``python -m pgmt.bench memory``: where the card's memory goes while a PPO trainer is built.
 
 One markdown table, a row per point of the build of ``bench scale``'s PPO part (the same
-``RunConfig``, env, policy and trainer), on CUDA only::
+``RunConfig``, env, policy and trainer; the env's first step is taken once on its own, to
+separate its graph capture from the first iteration), on CUDA only::
 
     python -m pgmt.bench memory --scene terrain --worlds 15360 --compile --matmul-precision high
 
@@ -10,11 +11,13 @@ the card) and its growth since the row before; torch allocated / reserved
 (``torch.cuda.memory_allocated`` / ``memory_reserved``: live tensors / what torch's caching
 allocator holds); warp pool (bytes in use in warp's mempool: mujoco-warp's Model and Data);
 outside = device used - torch reserved - warp pool (the CUDA context, loaded kernel modules,
-library workspaces, the driver's local-memory reserve); stack = the per-thread stack limit
-(``cuCtxGetLimit(CU_LIMIT_STACK_SIZE)``, which the driver raises to the largest local frame of a
-kernel launched so far) and local reserve = stack x SMs x the most resident threads per SM,
-what the driver keeps on the card for it. ``--trim-stack`` then lowers the limit
-(``cuCtxSetLimit``) and runs one more iteration: whether the reserve comes back.
+library workspaces, the driver's local-memory reserve, and the two driver pools next); async
+pool reserved (what the device's ``cudaMallocAsync`` pool holds, warp's allocations in use or
+not); graph memory (what CUDA graphs' own allocations hold: a ``cudaMallocAsync`` captured in
+a graph becomes a memory node, served from a separate driver pool); stack = the per-thread
+stack limit (``cuCtxGetLimit(CU_LIMIT_STACK_SIZE)``, which the driver raises to the largest
+local frame of a kernel launched so far) and local reserve = stack x SMs x the most resident
+threads per SM, what the driver keeps on the card for it.
 """
 
 from __future__ import annotations
@@ -42,12 +45,18 @@ from pgmt.bench.scale import (
 )
 from pgmt.bench.sim import _version, machine_name
 
-CU_LIMIT_STACK_SIZE = 0x00  # CUlimit, cuda.h
+CU_LIMIT_STACK_SIZE = 0  # CUlimit (cuda.h)
+CU_MEMPOOL_ATTR_RESERVED_MEM_CURRENT = 5  # CUmemPool_attribute
+CU_GRAPH_MEM_ATTR_RESERVED_MEM_CURRENT = 2  # CUgraphMem_attribute
 
 
 @dataclasses.dataclass(frozen=True)
 class Snapshot:
-    """The card's memory at one point (GiB; ``stack_bytes`` None: the driver gave no figure)."""
+    """The card's memory at one point (GiB; a driver figure is None where the driver gave none).
+
+    ``pool_reserved_gib``: what the device's stream-ordered pool (``cudaMallocAsync``, where
+    warp allocates) holds, in use or not; ``graph_reserved_gib``: what CUDA graphs' own
+    allocations (memory nodes of a captured ``cudaMallocAsync``) hold."""
 
     label: str
     device_used_gib: float
@@ -55,10 +64,12 @@ class Snapshot:
     torch_reserved_gib: float
     warp_pool_gib: float
     stack_bytes: int | None
+    pool_reserved_gib: float | None = None
+    graph_reserved_gib: float | None = None
 
     @property
     def outside_gib(self) -> float:
-        """What neither torch's allocator nor warp's pool holds."""
+        """What neither torch's allocator nor warp's pool (in use) holds."""
         return self.device_used_gib - self.torch_reserved_gib - self.warp_pool_gib
 
 
@@ -67,42 +78,68 @@ def local_reserve_gib(stack_bytes: int, sm_count: int, threads_per_sm: int) -> f
     return stack_bytes * sm_count * threads_per_sm / GIB
 
 
-def stack_limit_bytes() -> int | None:
-    """The current context's per-thread stack limit (``cuCtxGetLimit``), None without libcuda."""
-    try:
-        libcuda = ctypes.CDLL("libcuda.so.1")
-    except OSError:
-        return None
-    value = ctypes.c_size_t()
-    status = libcuda.cuCtxGetLimit(ctypes.byref(value), CU_LIMIT_STACK_SIZE)
-    return int(value.value) if status == 0 else None
+class Driver:
+    """The few CUDA driver queries torch does not expose; each gives None where it fails."""
+
+    def __init__(self, ordinal: int) -> None:
+        try:
+            self._cuda = ctypes.CDLL("libcuda.so.1")
+        except OSError:
+            self._cuda = None
+        self._device = ctypes.c_int()
+        if self._cuda is not None and self._cuda.cuDeviceGet(ctypes.byref(self._device), ordinal):
+            self._cuda = None
+
+    def stack_bytes(self) -> int | None:
+        """The current context's per-thread stack limit (``cuCtxGetLimit``)."""
+        value = ctypes.c_size_t()
+        if self._cuda is None or self._cuda.cuCtxGetLimit(ctypes.byref(value), CU_LIMIT_STACK_SIZE):
+            return None
+        return int(value.value)
+
+    def pool_reserved_gib(self) -> float | None:
+        """GiB the device's current stream-ordered pool holds (``cuMemPoolGetAttribute``)."""
+        pool, value = ctypes.c_void_p(), ctypes.c_uint64()
+        if self._cuda is None or self._cuda.cuDeviceGetMemPool(ctypes.byref(pool), self._device):
+            return None
+        if self._cuda.cuMemPoolGetAttribute(pool, CU_MEMPOOL_ATTR_RESERVED_MEM_CURRENT,
+                                            ctypes.byref(value)):  # fmt: skip
+            return None
+        return value.value / GIB
+
+    def graph_reserved_gib(self) -> float | None:
+        """GiB reserved for CUDA graphs' allocations (``cuDeviceGetGraphMemAttribute``)."""
+        value = ctypes.c_uint64()
+        if self._cuda is None or self._cuda.cuDeviceGetGraphMemAttribute(
+            self._device, CU_GRAPH_MEM_ATTR_RESERVED_MEM_CURRENT, ctypes.byref(value)
+        ):
+            return None
+        return value.value / GIB
 
 
-def set_stack_limit(nbytes: int) -> bool:
-    """Ask the driver for a ``nbytes`` per-thread stack (``cuCtxSetLimit``); whether it agreed."""
-    try:
-        libcuda = ctypes.CDLL("libcuda.so.1")
-    except OSError:
-        return False
-    return libcuda.cuCtxSetLimit(CU_LIMIT_STACK_SIZE, ctypes.c_size_t(nbytes)) == 0
-
-
-def snapshot(label: str, device: torch.device) -> Snapshot:
+def snapshot(label: str, device: torch.device, driver: Driver) -> Snapshot:
     torch.cuda.synchronize(device)
     warp = warp_pool_used_gib(device)
     return Snapshot(label=label, device_used_gib=device_used_gib(device),
                     torch_allocated_gib=torch.cuda.memory_allocated(device) / GIB,
                     torch_reserved_gib=torch.cuda.memory_reserved(device) / GIB,
                     warp_pool_gib=0.0 if warp is None else warp,
-                    stack_bytes=stack_limit_bytes())  # fmt: skip
+                    stack_bytes=driver.stack_bytes(),
+                    pool_reserved_gib=driver.pool_reserved_gib(),
+                    graph_reserved_gib=driver.graph_reserved_gib())  # fmt: skip
+
+
+def _gib(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.2f}"
 
 
 def format_table(snapshots: list[Snapshot], sm_count: int, threads_per_sm: int) -> str:
     """Markdown table of ``snapshots`` in order, with each row's growth of device used."""
     lines = [
         "| point | device used GiB | growth GiB | torch allocated GiB | torch reserved GiB "
-        "| warp pool GiB | outside GiB | stack KiB | local reserve GiB |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| warp pool GiB | outside GiB | async pool reserved GiB | graph memory GiB | stack KiB "
+        "| local reserve GiB |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     previous = 0.0
     for s in snapshots:
@@ -114,7 +151,8 @@ def format_table(snapshots: list[Snapshot], sm_count: int, threads_per_sm: int) 
         lines.append(
             f"| {s.label} | {s.device_used_gib:.2f} | {s.device_used_gib - previous:+.2f} "
             f"| {s.torch_allocated_gib:.2f} | {s.torch_reserved_gib:.2f} | {s.warp_pool_gib:.2f} "
-            f"| {s.outside_gib:.2f} | {stack} | {reserve} |"
+            f"| {s.outside_gib:.2f} | {_gib(s.pool_reserved_gib)} | {_gib(s.graph_reserved_gib)} "
+            f"| {stack} | {reserve} |"
         )
         previous = s.device_used_gib
     return "\n".join(lines)
@@ -135,8 +173,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="env.cuda_graphs")  # fmt: skip
     parser.add_argument("--recovery", choices=("pool", "off"), default="off",
                         help="stage 1: recovery pool (built in a temporary directory) or off")  # fmt: skip
-    parser.add_argument("--trim-stack", action="store_true",
-                        help="at the end, lower the stack limit to 1 KiB, then one more iteration")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="also print the rows as JSON lines")
     parser.add_argument("--out", type=Path, default=None, help="append the markdown to FILE")
 
@@ -155,40 +191,37 @@ def measure(args: argparse.Namespace, tmp_dir: Path) -> tuple[list[Snapshot], di
     ctx = make_context(scale_args, tmp_dir)
     dev = ctx.device
     torch.zeros(1, device=dev)
-    shots = [snapshot("CUDA context (torch)", dev)]
+    driver = Driver(dev.index if dev.index is not None else torch.cuda.current_device())
+    shots = [snapshot("CUDA context (torch)", dev, driver)]
     import warp as wp
 
     wp.init()
-    shots.append(snapshot("warp initialised", dev))
+    shots.append(snapshot("warp initialised", dev, driver))
     stage = SCENES[args.scene]
     cfg = with_num_envs(ctx.run_cfg, args.worlds)
     motions = ctx.ppo_motions
-    shots.append(snapshot("motions loaded", dev))
+    shots.append(snapshot("motions loaded", dev, driver))
     torch.manual_seed(cfg.seed)
     env = build_env(cfg, stage, motions, cfg.seed)
-    shots.append(snapshot("env built", dev))
+    shots.append(snapshot("env built", dev, driver))
+    env.rand_step(env.reset())  # the env's first step: eager on a side stream, then captured
+    shots.append(snapshot("env's first step (segments captured)", dev, driver))
     policy = build_policy_for(cfg, env, stage)
     trainer_cfg = dataclasses.replace(cfg.trainer, stage=stage, seed=cfg.seed,
                                       max_iterations=cfg.stage_iterations(stage))  # fmt: skip
     trainer = Trainer(env, policy.actor, policy.critic, cfg.ppo, trainer_cfg,
                       tmp_dir / "run", model=policy,
                       critic_head=policy.critic_head_module)  # fmt: skip
-    shots.append(snapshot("policy and trainer built", dev))
+    shots.append(snapshot("policy and trainer built", dev, driver))
     try:
         t0 = time.perf_counter()
         trainer.iterate()
-        shots.append(snapshot(f"first iteration ({time.perf_counter() - t0:.0f} s)", dev))
+        shots.append(snapshot(f"first iteration ({time.perf_counter() - t0:.0f} s)", dev, driver))
         for i in range(args.iters):
             trainer.iterate()
-            shots.append(snapshot(f"iteration {i + 2}", dev))
+            shots.append(snapshot(f"iteration {i + 2}", dev, driver))
         release_memory(dev)
-        shots.append(snapshot("caches released (torch empty_cache, warp pool trim)", dev))
-        if args.trim_stack:  # does the local reserve come back at the next launch?
-            agreed = set_stack_limit(1024)
-            shots.append(snapshot(f"stack limit set to 1 KiB ({'done' if agreed else 'refused'})",
-                                  dev))  # fmt: skip
-            trainer.iterate()
-            shots.append(snapshot("iteration after the stack trim", dev))
+        shots.append(snapshot("caches released (torch empty_cache, warp pool trim)", dev, driver))
     finally:
         trainer.close()
     props = torch.cuda.get_device_properties(dev)
