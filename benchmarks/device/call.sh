@@ -6,7 +6,8 @@
 # when TRAIN_S is set).
 # BENCH: benchmarks (env, env-eager, env-compile, env-profile, policy, memory, scale-flat,
 # scale-terrain); MEMORY_ARGS: `bench memory` options;
-# SCALE_ARGS: extra `bench scale` options (e.g. "--worlds 8192").
+# SCALE_ARGS: extra `bench scale` options (e.g. "--worlds 8192"); SCALE_TIMEOUT: its limit
+# (default 400 s; a fresh machine's first row compiles warp's and inductor's kernels).
 # TRAIN_S > 0 trains for that many seconds, resuming RUN when it holds a checkpoint; STAGE and
 # EXTRA pass a stage and extra Hydra overrides; LAUNCH is the launcher (default `python`, e.g.
 # "python -m torch.distributed.run --standalone --nproc_per_node=1"); END: see the training below.
@@ -43,7 +44,7 @@ for b in ${BENCH:-}; do
          done > "$OUT/bench_policy.txt" 2>&1; cat "$OUT/bench_policy.txt" ;;
     memory) timeout 300 python -m pgmt.bench memory ${MEMORY_ARGS:-} --out "$OUT/bench_memory.md" \
               > "$OUT/bench_memory.log" 2>&1; tail -20 "$OUT/bench_memory.log" ;;
-    scale-*) timeout 400 python -m pgmt.bench scale --scenes "${b#scale-}" ${SCALE_ARGS:-} \
+    scale-*) timeout ${SCALE_TIMEOUT:-400} python -m pgmt.bench scale --scenes "${b#scale-}" ${SCALE_ARGS:-} \
                --out "$OUT/bench_${b}.md" > "$OUT/bench_${b}.log" 2>&1; tail -30 "$OUT/bench_${b}.log" ;;
   esac
 done
