@@ -1,0 +1,7 @@
+- device=cuda
+- stage=inject
+- trainer.wandb=false
+- trainer.progress_bar=false
+- trainer.save_every=25
+- trainer.time_budget_s=200
+- pretrain_checkpoint=benchmarks/runs/stage1/checkpoints/iter_0003077.pt
