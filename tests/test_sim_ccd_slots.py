@@ -46,19 +46,18 @@ def _rollout(nccdmax: int | None) -> tuple[np.ndarray, int, int]:
 
 @pytest.fixture(scope="module")
 def default_slots():
+    """mujoco-warp's own default (``nccdmax=None``: ``nconmax`` slots per world)."""
     return _rollout(None)
 
 
-def test_default_is_sixteen_slots_per_world():
-    assert SimConfig().nccdmax == 16
-
-
-def test_enough_slots_leave_the_physics_unchanged(default_slots):
+def test_the_default_slots_leave_the_physics_unchanged(default_slots):
     qpos_default, overflowed, naccdmax = default_slots
     assert naccdmax == NUM_ENVS * SimConfig().nconmax  # mujoco-warp's own default
     assert overflowed == 0
-    qpos, overflowed, naccdmax = _rollout(16)
-    assert naccdmax == NUM_ENVS * 16
+    slots = SimConfig().nccdmax
+    assert slots is not None and slots < SimConfig().nconmax  # the default saves scratch
+    qpos, overflowed, naccdmax = _rollout(slots)
+    assert naccdmax == NUM_ENVS * slots
     assert overflowed == 0
     np.testing.assert_array_equal(qpos, qpos_default)
 

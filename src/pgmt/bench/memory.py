@@ -38,6 +38,8 @@ import torch
 from pgmt.bench.scale import (
     GIB,
     SCENES,
+    build_ppo_env,
+    build_ppo_trainer,
     device_used_gib,
     make_context,
     release_memory,
@@ -179,8 +181,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def measure(args: argparse.Namespace, tmp_dir: Path) -> tuple[list[Snapshot], dict[str, Any]]:
     """Build ``bench scale``'s PPO part step by step, a snapshot after each step."""
-    from pgmt.rl.trainer import Trainer
-    from pgmt.run import build_env, build_policy_for, with_num_envs
+    from pgmt.run import with_num_envs
 
     scale_args = argparse.Namespace(
         device="cuda", backend="mjwarp", worlds=[args.worlds], steps_per_env=args.steps_per_env,
@@ -197,21 +198,14 @@ def measure(args: argparse.Namespace, tmp_dir: Path) -> tuple[list[Snapshot], di
 
     wp.init()
     shots.append(snapshot("warp initialised", dev, driver))
-    stage = SCENES[args.scene]
     cfg = with_num_envs(ctx.run_cfg, args.worlds)
-    motions = ctx.ppo_motions
+    _ = ctx.ppo_motions  # loaded now, to be a point of its own
     shots.append(snapshot("motions loaded", dev, driver))
-    torch.manual_seed(cfg.seed)
-    env = build_env(cfg, stage, motions, cfg.seed)
+    env = build_ppo_env(ctx, cfg, args.scene)
     shots.append(snapshot("env built", dev, driver))
     env.rand_step(env.reset())  # the env's first step: eager on a side stream, then captured
     shots.append(snapshot("env's first step (segments captured)", dev, driver))
-    policy = build_policy_for(cfg, env, stage)
-    trainer_cfg = dataclasses.replace(cfg.trainer, stage=stage, seed=cfg.seed,
-                                      max_iterations=cfg.stage_iterations(stage))  # fmt: skip
-    trainer = Trainer(env, policy.actor, policy.critic, cfg.ppo, trainer_cfg,
-                      tmp_dir / "run", model=policy,
-                      critic_head=policy.critic_head_module)  # fmt: skip
+    trainer = build_ppo_trainer(ctx, cfg, args.scene, env, tmp_dir / "run")
     shots.append(snapshot("policy and trainer built", dev, driver))
     try:
         t0 = time.perf_counter()

@@ -350,28 +350,41 @@ def measure_physics(ctx: Context, scene: str, n: int) -> dict[str, Any]:
     }
 
 
+def build_ppo_env(ctx: Context, cfg: Any, scene: str):
+    """The training env of ``scene``'s stage, as ``pgmt.run`` builds it (seeded)."""
+    from pgmt.run import build_env
+
+    torch.manual_seed(cfg.seed)
+    return build_env(cfg, SCENES[scene], ctx.ppo_motions, cfg.seed)
+
+
+def build_ppo_trainer(ctx: Context, cfg: Any, scene: str, env, run_dir: Path):
+    """The policy of ``scene``'s stage on ``env`` and its ``Trainer``, as ``pgmt.run`` builds
+    them (``cfg``: ``ctx.run_cfg`` at the env's count)."""
+    from pgmt.rl.trainer import Trainer
+    from pgmt.run import build_policy_for
+
+    stage = SCENES[scene]
+    policy = build_policy_for(cfg, env, stage)
+    trainer_cfg = dataclasses.replace(cfg.trainer, stage=stage, seed=cfg.seed,
+                                      max_iterations=cfg.stage_iterations(stage))  # fmt: skip
+    return Trainer(env, policy.actor, policy.critic, cfg.ppo, trainer_cfg, run_dir, model=policy,
+                   critic_head=policy.critic_head_module)  # fmt: skip
+
+
 def measure_ppo(ctx: Context, scene: str, n: int) -> dict[str, Any]:
     """Real ``Trainer.iterate()`` calls of the stage of ``scene`` at ``n`` envs, with memory."""
-    from pgmt.rl.trainer import Trainer
-    from pgmt.run import build_env, build_policy_for, with_num_envs
+    from pgmt.run import with_num_envs
 
     a, dev = ctx.args, ctx.device
-    stage = SCENES[scene]
     cfg = with_num_envs(ctx.run_cfg, n)
-    motions = ctx.ppo_motions
     before = None
     if dev.type == "cuda":
         before = device_used_gib(dev)
         torch.cuda.reset_peak_memory_stats(dev)
     t0 = time.perf_counter()
-    torch.manual_seed(cfg.seed)
-    env = build_env(cfg, stage, motions, cfg.seed)
-    policy = build_policy_for(cfg, env, stage)
-    trainer_cfg = dataclasses.replace(cfg.trainer, stage=stage, seed=cfg.seed,
-                                      max_iterations=cfg.stage_iterations(stage))  # fmt: skip
-    trainer = Trainer(env, policy.actor, policy.critic, cfg.ppo, trainer_cfg,
-                      ctx.tmp_dir / f"run-{scene}-{n}", model=policy,
-                      critic_head=policy.critic_head_module)  # fmt: skip
+    env = build_ppo_env(ctx, cfg, scene)
+    trainer = build_ppo_trainer(ctx, cfg, scene, env, ctx.tmp_dir / f"run-{scene}-{n}")
     try:
         trainer.iterate()  # warm-up: collector, first reset, CUDA graphs, allocator
         build_s = time.perf_counter() - t0
