@@ -88,16 +88,20 @@ def test_metrics_have_fixed_names_and_curve_is_drawn(tmp_path):
     assert (tmp_path / "learning_curve.png").stat().st_size > 1000
 
 
+DELAY_S = 1.0
+
+
 def test_iteration_phases_charge_each_phase_its_own_time(tmp_path, monkeypatch):
-    """perf/collect_s, perf/advantage_s and perf/update_s: a phase made 0.3 s slower shows it
-    in its own figure only, and the phases fit inside the iteration."""
+    """perf/collect_s, perf/advantage_s and perf/update_s: a phase made 1 s slower shows it
+    in its own figure only, and the phases fit inside the iteration. (The toy's phases take
+    milliseconds; 0.3 s was within reach of a loaded 2-core machine's noise.)"""
     trainer = _trainer(tmp_path)
     trainer.iterate()  # the collector's first rollout builds it
     real = {"update": trainer.ppo.update, "compute_advantage": trainer.ppo.compute_advantage}
     for slow in ("update", "compute_advantage"):
 
         def delayed(*args, _fn=real[slow], **kwargs):
-            time.sleep(0.3)
+            time.sleep(DELAY_S)
             return _fn(*args, **kwargs)
 
         monkeypatch.setattr(trainer.ppo, slow, delayed)
@@ -105,7 +109,7 @@ def test_iteration_phases_charge_each_phase_its_own_time(tmp_path, monkeypatch):
         monkeypatch.setattr(trainer.ppo, slow, real[slow])
         phase = {"update": "perf/update_s", "compute_advantage": "perf/advantage_s"}[slow]
         others = {"perf/collect_s", "perf/advantage_s", "perf/update_s"} - {phase}
-        assert record[phase] >= 0.3 and all(0 < record[k] < 0.3 for k in others), record
+        assert record[phase] >= DELAY_S and all(0 < record[k] < DELAY_S for k in others), record
         total = record["perf/collect_s"] + record["perf/advantage_s"] + record["perf/update_s"]
         assert total <= record["perf/s_per_iteration"]
 

@@ -22,6 +22,8 @@ import torch
 from pgmt import robot
 from pgmt.sim import BatchedSim, build_scene, default_state, make_sim
 
+from physics_parity import assert_parity, judge
+
 pytestmark = pytest.mark.slow
 
 N = 4
@@ -30,10 +32,11 @@ STIFF = 8.0  # gain factor that lets the G1 stand (see the module docstring)
 
 # mujoco vs mjwarp (float32) from the same state under the same actions. Measured on this
 # machine (stiff stance, targets = default + 0.1 rad noise, seed 3): max |qpos difference| is
-# 3e-7 after 1 control step, 2e-5 after 15, 1.4e-4 after 25, 7e-4 after 60, and then grows
-# chaotically (3e-2 after 65, contact events flip). 25 steps with tolerance 1e-3 keeps 7x margin.
+# 3e-7 after 1 control step, 2e-5 after 15, 1.4e-4 after 25, 7e-4 after 60; a world whose
+# contacts flip at float32 precision jumps beyond 1e-2 in one step (tests/physics_parity.py).
 PARITY_STEPS = 25
 PARITY_QPOS_TOL = 1e-3
+PARITY_CALM = 1e-4  # agreement one step before a flip
 
 
 @pytest.fixture(scope="module")
@@ -351,9 +354,9 @@ def test_mujoco_mjwarp_parity(sim, model):
     """mjwarp (float32) tracks C MuJoCo from the same state under the same actions.
 
     Both run the G1 with gains x8 from the default stance, 25 control steps (100 physics steps)
-    of random targets (default + 0.1 rad noise); max |qpos_mjwarp - qpos_mujoco| must stay below
-    PARITY_QPOS_TOL = 1e-3 (measured: 1.4e-4; float32 vs float64 rounding is the difference, and it
-    grows chaotically after ~60 steps, see PARITY_STEPS).
+    of random targets (default + 0.1 rad noise); every world stays within PARITY_QPOS_TOL =
+    1e-3 (measured: 1.4e-4), except at most one that leaves it by a contact flip
+    (tests/physics_parity.py).
     """
     if sim.backend != "mjwarp":
         pytest.skip("runs once, on the mjwarp fixture")
@@ -364,9 +367,38 @@ def test_mujoco_mjwarp_parity(sim, model):
     ref = make_sim("mujoco", model, N, decimation=DECIMATION)
     _fresh(ref)
     c_traj = _roll(ref, targets)
-    err = (warp_traj - c_traj).abs().max()
-    assert err < PARITY_QPOS_TOL, f"max qpos difference {err:.2e}"
+    assert_parity(warp_traj, c_traj, PARITY_QPOS_TOL, PARITY_CALM, max_flips=1)
     assert (c_traj[-1] - c_traj[0]).abs().max() > 1e-2  # the robot did move
+
+
+def _stiff_rollouts(model, targets, warp_gain: float = 1.0):
+    """16 worlds (mjwarp on the CPU, C MuJoCo) under ``targets [T, 16, 29]`` from the stiff
+    stance; ``warp_gain`` scales the mjwarp gains on top (a fault to detect)."""
+    n = targets.shape[1]
+    out = []
+    for backend, gain in (("mjwarp", STIFF * warp_gain), ("mujoco", STIFF)):
+        s = make_sim(backend, model, n, device="cpu", decimation=DECIMATION)
+        ids = torch.arange(n)
+        s.set_actuator_gains(ids, gain * s.default_kp.repeat(n, 1), gain * s.default_kd.repeat(n, 1))
+        s.reset(ids, *default_state(n))
+        out.append(_roll(s, targets))
+    return out
+
+
+def test_parity_rules_keep_a_contact_flip_and_catch_a_gain_fault(model):
+    """The GPU parity case (16 worlds, seed 0, 15 steps) on the warp CPU device: with mujoco
+    4.2 one world's foot contacts flip at float32 precision (its error jumps from 3e-5 to 9e-2
+    in one step); the rules accept that and nothing else. mjwarp gains off by 2% move every
+    world from the first steps: drifts, caught."""
+    gen = torch.Generator().manual_seed(0)
+    targets = _default_targets()[:1] + 0.1 * torch.randn(15, 16, 29, generator=gen)
+    warp, c = _stiff_rollouts(model, targets)
+    verdict = judge(warp, c, PARITY_QPOS_TOL, PARITY_CALM)
+    assert not verdict.drifts and len(verdict.flips) <= 2, verdict.describe()
+    assert verdict.worst_kept < 3e-4, verdict.describe()
+    faulty, c = _stiff_rollouts(model, targets, warp_gain=1.02)
+    bad = judge(faulty, c, PARITY_QPOS_TOL, PARITY_CALM)
+    assert len(bad.drifts) + len(bad.flips) > 2, bad.describe()
 
 
 # --------------------------------------------------------------------------------- randomisation

@@ -8,6 +8,8 @@ import torch
 from pgmt import robot
 from pgmt.sim import build_scene, default_state, make_sim
 
+from physics_parity import assert_parity, judge
+
 pytestmark = [
     pytest.mark.gpu,
     pytest.mark.slow,
@@ -15,6 +17,7 @@ pytestmark = [
 ]
 
 N = 16
+TOL, CALM = 1e-3, 1e-4  # as test_sim_backends' PARITY_QPOS_TOL and PARITY_CALM
 STIFF = 8.0  # the G1 needs stiffer than default gains to stand open-loop (test_sim_backends)
 
 
@@ -42,10 +45,12 @@ def model():
 
 def test_cuda_graph_matches_plain_launches_and_c_mujoco(model):
     """Graph replay and eager launches both track C MuJoCo for 15 control steps within the CPU
-    parity tolerance (1e-3 rad/m). Measured on the H100 (16 worlds): max |qpos error| 1.7e-4
-    after 15 steps for both; beyond ~18 steps one world or another diverges (1e-2 and more) as
-    contact events flip, differently from run to run (GPU float atomics reorder sums), so
-    graph and eager runs are not bitwise equal either."""
+    parity tolerance (1e-3 rad/m) by the rules of tests/physics_parity.py: at most 2 of the 16
+    worlds may leave it, each by a contact flip after agreeing within 1e-4. Measured on the H100
+    with mujoco-warp 4.0 (16 worlds): max |qpos error| 1.7e-4 after 15 steps for both; with 4.2
+    on an H200, world 14 flips at step 5 (0.085), as it does on the warp CPU device
+    (`test_sim_backends`); graph and eager runs are not bitwise equal either (GPU float
+    atomics reorder sums)."""
     gen = torch.Generator().manual_seed(0)
     default = torch.tensor(robot.DEFAULT_JOINT_POS.tolist(), dtype=torch.float32)
     targets = default + 0.1 * torch.randn(15, N, 29, generator=gen)
@@ -58,8 +63,11 @@ def test_cuda_graph_matches_plain_launches_and_c_mujoco(model):
         _stiff_reset(sim)
         trajs.append(_roll(sim, targets))
     assert graph.qpos.device.type == "cuda" and graph.qpos.dtype == torch.float32
-    assert (trajs[0] - trajs[2]).abs().max() < 1e-3
-    assert (trajs[1] - trajs[2]).abs().max() < 1e-3
+    for name, traj in (("graph", trajs[0]), ("eager", trajs[1])):
+        verdict = judge(traj, trajs[2], TOL, CALM)
+        print(f"{name} vs C MuJoCo: {verdict.describe()}")
+        assert_parity(traj, trajs[2], TOL, CALM, max_flips=2)
+    assert_parity(trajs[0], trajs[1], TOL, CALM, max_flips=2)
 
 
 def test_cuda_stand_and_mass_randomisation(model):

@@ -212,7 +212,7 @@ class BatchedSim(ABC):
             self._root_sel = slice(int(lay.root_ids[0]), int(lay.root_ids[0]) + 1)
         self._act_ids = torch.as_tensor(lay.actuator_of_joint, device=dev)
         self._act_sel = _as_slice(lay.actuator_of_joint) or self._act_ids
-        self._subtree_t = torch.as_tensor(lay.subtree, dtype=torch.float32, device=dev)
+        self._subtree_t = torch.as_tensor(lay.subtree, dtype=torch.float64, device=dev)
         self.contact_body_names: tuple[str, ...] = tuple(
             robot.BODY_NAMES[k] for k in lay.contact_body_idx
         )
@@ -450,7 +450,9 @@ class BatchedSim(ABC):
         self._write_rows(body_mass, env_ids, fill)
         subtree = self._model_field("body_subtreemass")  # [N, nbody]
         masses = body_mass if env_ids.dtype == torch.bool else body_mass[env_ids]
-        totals = (masses @ self._subtree_t.T.to(masses.dtype)).to(subtree.dtype)
+        # in float64: a float32 matmul rounds differently with the number of rows, and a world's
+        # subtree masses must not depend on how many worlds are written at once
+        totals = (masses.double() @ self._subtree_t.T).to(subtree.dtype)
         self._write_rows(subtree, env_ids, lambda rows: rows.copy_(totals))
         self._model_changed()
 

@@ -32,6 +32,21 @@ wp.config.quiet = True  # no banner on init
 wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)  # no per-kernel load lines
 
 
+def _contact_free_template(model: mujoco.MjModel) -> mujoco.MjData:
+    """The host state `put_data` copies into every world: the model's reference pose after a
+    forward pass with contacts disabled. That pose may intersect the terrain (the robot stands
+    at the origin), and mujoco-warp refuses a template holding more contacts than ``nconmax``;
+    every world is reset before its first step, whose collision pass finds the real contacts."""
+    data = mujoco.MjData(model)
+    flags = model.opt.disableflags
+    model.opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    try:
+        mujoco.mj_forward(model, data)
+    finally:
+        model.opt.disableflags = flags
+    return data
+
+
 class MjwarpSim(BatchedSim):
     """`BatchedSim` on mujoco-warp."""
 
@@ -78,10 +93,8 @@ class MjwarpSim(BatchedSim):
             )
             capped = mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS
             self._m.opt.warn_overflow = int(self._m.opt.warn_overflow) & ~int(capped)
-            data = mujoco.MjData(model)
-            mujoco.mj_forward(model, data)
-            self._d = mjw.put_data(model, data, nworld=num_worlds, nconmax=nconmax, njmax=njmax,
-                                   nccdmax=nccdmax)  # fmt: skip
+            self._d = mjw.put_data(model, _contact_free_template(model), nworld=num_worlds,
+                                   nconmax=nconmax, njmax=njmax, nccdmax=nccdmax)  # fmt: skip
         d = self._d
         view = wp.to_torch
         self._views: dict[str, Tensor] = {
