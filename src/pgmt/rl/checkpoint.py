@@ -2,12 +2,16 @@
 
 A checkpoint is one ``torch.save`` dict with ``format``, ``stage``, ``architecture``
 (``{parameter or buffer name: shape}`` of the trained modules) and the training state the
-trainer puts in (model, optimiser, normaliser, lr, counters, RNG states, config, env state).
+trainer puts in (model, optimiser, normaliser, lr, counters, RNG states, config, env state):
+tensors and plain Python values only, so every load is ``weights_only`` and a crafted file
+cannot run code. Checkpoints written before RNG states were tensors hold numpy's MT19937 key
+as an array; the loader allows exactly the numpy types of that array and nothing else.
 """
 
 from __future__ import annotations
 
 import os
+import pickle
 import random
 from collections.abc import Mapping
 from pathlib import Path
@@ -18,6 +22,19 @@ import torch
 from torch import nn
 
 CHECKPOINT_FORMAT = 1
+# what a checkpoint written before RNG states were tensors needs beyond weights_only's own
+# allowlist: the uint32 array numpy's MT19937 state is
+_np_core = getattr(np, "_core", None) or np.core  # numpy 2 / numpy 1
+LEGACY_NUMPY_GLOBALS = (np.ndarray, np.dtype, _np_core.multiarray._reconstruct,
+                        np.dtypes.UInt32DType)  # fmt: skip
+
+
+class UnsafeCheckpointError(ValueError):
+    """A checkpoint holding objects other than tensors and plain values (nothing was run)."""
+
+
+class CorruptCheckpointError(ValueError):
+    """A checkpoint file that cannot be read (truncated, or not a torch file)."""
 
 
 def architecture_signature(module: nn.Module) -> dict[str, list[int]]:
@@ -59,7 +76,21 @@ def load_checkpoint(
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
-    state = torch.load(path, map_location=map_location, weights_only=False)
+    try:
+        with torch.serialization.safe_globals(list(LEGACY_NUMPY_GLOBALS)):
+            state = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as err:
+        raise UnsafeCheckpointError(
+            f"checkpoint {path} holds objects other than tensors and plain values, which a "
+            f"weights-only load refuses ({_first_line(err)}); nothing in it was run. pgmt "
+            "writes only tensors and plain values: this file was not written by pgmt or has "
+            "been altered; use a checkpoint from a source you trust"
+        ) from None
+    except (RuntimeError, EOFError, OSError) as err:
+        raise CorruptCheckpointError(
+            f"checkpoint {path} cannot be read ({_first_line(err)}); it may be truncated "
+            "(a copy or a save that did not finish)"
+        ) from err
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path} is not a pgmt checkpoint (format {CHECKPOINT_FORMAT})")
     if expected_stage is not None and state.get("stage") != expected_stage:
@@ -79,20 +110,33 @@ def load_checkpoint(
     return state
 
 
+def _first_line(err: BaseException) -> str:
+    lines = [ln for ln in str(err).splitlines() if ln.strip()]
+    hint = next((ln for ln in lines if "got <" in ln or "GLOBAL" in ln), lines[0] if lines else "")
+    return hint.strip()[:200]
+
+
 def rng_state() -> dict[str, Any]:
-    """RNG states of python, numpy, torch (CPU) and every visible CUDA device."""
+    """RNG states of python, numpy, torch (CPU) and every visible CUDA device (tensors and
+    plain values: numpy's MT19937 key as an int64 tensor)."""
+    kind, key, pos, has_gauss, cached = np.random.get_state()
     return {
         "python": random.getstate(),
-        "numpy": np.random.get_state(),
+        "numpy": {"kind": str(kind), "key": torch.from_numpy(key.astype(np.int64)),
+                  "pos": int(pos), "has_gauss": int(has_gauss), "cached_gaussian": float(cached)},
         "torch": torch.get_rng_state(),
         "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
-    }
+    }  # fmt: skip
 
 
 def set_rng_state(state: Mapping[str, Any]) -> None:
-    """Restore what :func:`rng_state` captured."""
+    """Restore what :func:`rng_state` captured (also the tuple form older checkpoints hold)."""
     random.setstate(state["python"])
-    np.random.set_state(state["numpy"])
+    saved = state["numpy"]
+    if isinstance(saved, Mapping):
+        key = np.asarray(saved["key"].cpu().numpy(), dtype=np.uint32)
+        saved = (saved["kind"], key, saved["pos"], saved["has_gauss"], saved["cached_gaussian"])
+    np.random.set_state(saved)
     torch.set_rng_state(state["torch"].cpu())
     if state["cuda"] and torch.cuda.is_available():
         torch.cuda.set_rng_state_all([s.cpu() for s in state["cuda"]])
