@@ -7,6 +7,7 @@ is named in the docstring of the term that reads it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -218,6 +219,12 @@ class EnvConfig:
     """K future reference frames at offsets 2^k − 1 (k < K): 0, 1, 3, 7, 15 frames (0–0.3 s)."""
     history_len: int = 10
     """Frames of proprioception history H_t."""
+    action_clip: float = 25.0
+    """Actions are clipped to ``[-action_clip, action_clip]`` (action units: PD target =
+    default pose + action scale x action) before they reach the actuators, the observation and
+    the rewards. Every joint's farthest limit lies within 21.7 units of the default pose (the
+    wrists' pitch and yaw, scale 0.075 rad), so no reachable target is cut; a runaway output
+    (1e6) is. A non-finite action is replaced by 0 and ends its world's episode."""
     seed: int = 0
     """Base seed of training episode seeds, samplers and curricula."""
     adaptive_sampling: bool = True
@@ -253,6 +260,8 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.num_future={self.num_future}; use K >= 1")
         if self.num_envs < 1:
             raise ValueError(f"EnvConfig.num_envs={self.num_envs}; use N >= 1")
+        if not (self.action_clip > 0 and math.isfinite(self.action_clip)):
+            raise ValueError(f"EnvConfig.action_clip={self.action_clip}; use a finite value > 0")
 
     @property
     def reward_groups(self) -> tuple[str, ...]:

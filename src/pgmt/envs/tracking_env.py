@@ -231,6 +231,10 @@ class TrackingEnv(EnvBase):
             zero = torch.zeros(n, **lg)
             self.relax_shift = {k: torch.zeros_like(v)
                                 for k, v in self.relaxation.shifts(zero, zero).items()}  # fmt: skip
+        self._action_clip = float(cfg.action_clip)
+        self._action_bad = torch.zeros(n, dtype=torch.bool, device=device)  # this step's action
+        self._obs_bad = torch.zeros(n, dtype=torch.bool, device=device)  # the last observation
+        self._nonfinite = torch.zeros(n, dtype=torch.bool, device=device)  # ended non-finite
         self._bias67 = torch.zeros(n, 67, **f32)  # encoder bias placed on the joint_pos part
         self._episode_block = torch.zeros(n, len(TERRAIN_FAMILIES) + 3, **f32)
         self.history = ob.HistoryBuffer(n, cfg.history_len, ob.PROPRIO_DIM, device)
@@ -439,6 +443,7 @@ class TrackingEnv(EnvBase):
         action = tensordict.get("action")
         if self.sync_free:
             return self._step_sync_free(action)
+        action = self._safe_action(action)
         self.sim.step(self._pre_physics(action))
         if self.cfg.compile:  # rewards and observations compiled, resets (indices) eager
             reward, terminated, truncated, done = self._post_outputs(action)
@@ -501,6 +506,17 @@ class TrackingEnv(EnvBase):
             return self._observations(self._read_state(), reset_sel=reset_mask)
         return self._compiled_part("observe")(reset_mask, _Readouts(self.sim, contact=False))
 
+    def _safe_action(self, action: Tensor) -> Tensor:
+        """``action [N, 29]`` clipped to ``±cfg.action_clip``, with the rows holding a
+        non-finite value replaced by 0 (the default pose) and marked to end this step."""
+        finite = torch.isfinite(action).all(-1)  # [N]
+        self._action_bad.copy_(~finite)
+        clip = self._action_clip
+        s = self._stats
+        s["clipped"] += (action.abs() > clip).sum()
+        s["actions"] += action.numel()
+        return torch.where(finite.unsqueeze(-1), action, 0.0).clamp(-clip, clip)
+
     def _pre_physics(self, action: Tensor) -> Tensor:
         """Actuator delay and pushes; returns the PD targets ``[N, 29]`` of this step."""
         targets = self._delayed_targets(action)
@@ -539,7 +555,12 @@ class TrackingEnv(EnvBase):
         self.fail_count.copy_(tm.update_failure_count(self.fail_count, failing))
         in_grace = self.recovering & (self.step_count <= self.grace_steps)
         terminated = tm.failure_terminated(self.fail_count, self.term_delay) & ~in_grace
-        terminated = terminated | ~torch.isfinite(state.anchor_pos_w).all(-1)
+        # a world whose action, state or last observation went non-finite ends (and is reset)
+        sim = self.sim if sim is None else sim
+        nonfinite = self._action_bad | self._obs_bad
+        nonfinite = nonfinite | ~(torch.isfinite(sim.qpos).all(-1) & torch.isfinite(sim.qvel).all(-1))
+        self._nonfinite.copy_(nonfinite)
+        terminated = terminated | nonfinite
         truncated = tm.time_out(self.step_count, self.horizon_steps)
         if cfg.terminations.end_of_clip == "truncate":
             truncated = truncated | self._at_end
@@ -573,6 +594,7 @@ class TrackingEnv(EnvBase):
 
     def _segment_pre(self) -> None:
         io = self._io
+        io["action"].copy_(self._safe_action(io["action"]))
         if not self.cfg.compile:
             io["targets"].copy_(self._pre_physics(io["action"]))
             return
@@ -810,6 +832,8 @@ class TrackingEnv(EnvBase):
         else:
             o_noisy = o_clean
         proprio = torch.cat((o_noisy, self.prev_action), dim=-1)  # [N, 96]
+        obs_bad = ~torch.isfinite(proprio).all(-1)
+        proprio = torch.nan_to_num(proprio, nan=0.0, posinf=0.0, neginf=0.0)  # history stays clean
         if reset_sel is not None and is_mask(reset_sel):
             self.history.fill(reset_sel, proprio)
         elif reset_sel is not None:
@@ -829,6 +853,13 @@ class TrackingEnv(EnvBase):
                 obs["elevation"] = self.elevation.sample(state.anchor_pos_w, yaw)
             else:
                 obs["elevation"] = torch.zeros(n, *ob.ELEVATION_SHAPE, device=self.device)
+        # the policy never sees a non-finite value; the world ends at its next step
+        for key in ("reference", "privileged", "elevation"):
+            if key in obs:
+                x = obs[key]
+                obs_bad = obs_bad | ~torch.isfinite(x).reshape(n, -1).all(-1)
+                obs[key] = torch.nan_to_num(x, nan=0.0, posinf=0.0, neginf=0.0)
+        self._obs_bad.copy_(obs_bad)
         # history for the next step: this o_t becomes H's newest entry (a reset-only call keeps
         # the other envs' history; the reset envs' slots already all hold o_t)
         if push_history:
@@ -840,7 +871,7 @@ class TrackingEnv(EnvBase):
         z = lambda *s: torch.zeros(*s, device=self.device)  # noqa: E731
         return {"count": z(()), "length": z(()), "timeouts": z(()), "failures": z(()),
                 "returns": z(len(self.reward_groups)), "starts": z(()), "recovery_starts": z(()),
-                "level": z(())}  # fmt: skip
+                "level": z(()), "nonfinite": z(()), "clipped": z(()), "actions": z(())}  # fmt: skip
 
     def _record_finished(self, done: Tensor, terminated: Tensor, truncated: Tensor) -> None:
         """Statistics, recovery schedule and curriculum of the episodes that end where
@@ -865,6 +896,7 @@ class TrackingEnv(EnvBase):
         timeout = truncated & (self.step_count >= self.horizon_steps)
         s["timeouts"] += (timeout & done).sum()
         s["failures"] += terminated.sum()
+        s["nonfinite"] += (self._nonfinite & done).sum()
         s["returns"] += (self.episode_return * d.unsqueeze(-1)).sum(0)
         s["level"] += (self.level.to(torch.float32) * d).sum()
         # recovery schedule: survival = 1 for episodes that ended without a tracking failure
@@ -1077,6 +1109,9 @@ class TrackingEnv(EnvBase):
             for name in self.reward_groups:
                 out[f"episode/return/{name}"] = math.nan
         out["episode/count"] = c
+        out["env/nonfinite_worlds"] = float(s["nonfinite"])
+        actions = float(s["actions"])
+        out["env/clipped_action_fraction"] = float(s["clipped"]) / actions if actions else 0.0
         if self.curriculum is not None and hasattr(self.curriculum, "stats"):
             cs = self.curriculum.stats()
             out["curriculum/terrain_level_mean"] = float(

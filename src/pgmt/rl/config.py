@@ -50,13 +50,16 @@ class PPOConfig:
     """Upper bound of the adaptive learning rate."""
     max_grad_norm: float = 1.0
     """Global gradient-norm clip (L2 over all parameters)."""
+    max_nonfinite_steps: int = 20
+    """A minibatch step whose loss or gradient is non-finite is skipped (counted as
+    ``ppo/skipped_steps``); this many in a row stop training with an error."""
 
     def __post_init__(self) -> None:
         if not (0.0 < self.gamma <= 1.0 and 0.0 <= self.lmbda <= 1.0):
             raise ValueError(
                 f"gamma={self.gamma}, lmbda={self.lmbda}: need 0<gamma<=1, 0<=lmbda<=1"
             )
-        for name in ("num_epochs", "num_minibatches", "micro_batches"):
+        for name in ("num_epochs", "num_minibatches", "micro_batches", "max_nonfinite_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
         if not (0.0 < self.lr_min <= self.lr <= self.lr_max):

@@ -69,6 +69,7 @@ class EpisodeTracker:
 
 
 COUNT_KEY = "episode/count"
+SUMMED_KEYS = frozenset({"env/nonfinite_worlds"})  # counts of worlds: summed over ranks
 
 
 def combine_rank_stats(per_rank: Sequence[Mapping[str, float]]) -> dict[str, float]:
@@ -77,12 +78,15 @@ def combine_rank_stats(per_rank: Sequence[Mapping[str, float]]) -> dict[str, flo
     With ``episode/count`` among the keys, it is summed, and the other ``episode/*`` figures
     are means over all ranks' episodes: weighted by each rank's count, NaN where no rank
     finished one. Every other figure (per env: curriculum level, recovery share), and the
-    ``episode/*`` ones without a count, is the mean over ranks.
+    ``episode/*`` ones without a count, is the mean over ranks; counts of worlds
+    (`SUMMED_KEYS`) are summed.
     """
     keys = list(per_rank[0])
     if any(list(stats) != keys for stats in per_rank):
         raise ValueError(f"ranks report different statistics: {[sorted(s) for s in per_rank]}")
     out = {k: math.fsum(stats[k] for stats in per_rank) / len(per_rank) for k in keys}
+    for k in SUMMED_KEYS & set(keys):
+        out[k] = math.fsum(stats[k] for stats in per_rank)
     if COUNT_KEY not in keys:
         return out
     counts = [stats[COUNT_KEY] for stats in per_rank]

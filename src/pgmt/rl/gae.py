@@ -74,21 +74,30 @@ def bootstrap_next_value(
 
 
 def normalize_and_combine(
-    advantage: torch.Tensor, weights: torch.Tensor | None = None, eps: float = 1e-8
+    advantage: torch.Tensor,
+    weights: torch.Tensor | None = None,
+    eps: float = 1e-8,
+    valid: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Normalise each group's advantage over the batch, then sum the groups.
 
     Args:
         advantage: ``[..., G]`` per-group advantage.
         weights: ``[G]`` weight per group (default: ones).
+        valid: ``[...]`` bool, the samples the statistics are taken over (default: all); the
+            others come out 0.
 
     Returns:
         ``[..., 1]`` combined advantage: sum_g w_g (A_g - mean A_g) / (std A_g + eps).
     """
     flat = advantage.reshape(-1, advantage.shape[-1])  # [M, G]
+    if valid is not None:
+        flat = flat[valid.reshape(-1)]
     mean = flat.mean(0)
     std = flat.std(0, correction=0) if flat.shape[0] > 1 else torch.ones_like(mean)
     normalized = (advantage - mean) / (std + eps)
+    if valid is not None:
+        normalized = torch.where(valid.unsqueeze(-1), normalized, 0.0)
     if weights is not None:
         if weights.shape != (advantage.shape[-1],):
             raise ValueError(

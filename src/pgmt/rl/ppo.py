@@ -22,14 +22,18 @@ from pgmt.rl.distributed import all_reduce_gradients, all_reduce_mean
 from pgmt.rl.gae import bootstrap_next_value, grouped_gae, normalize_and_combine
 
 VALUE_KEY = "state_value"
+VALID_KEY = "sample_valid"  # [N, T] bool: the sample enters the update (compute_advantage)
 
 
 def _finite_rows(td: TensorDictBase, keys: Sequence, batch_dims: int) -> torch.Tensor:
     """[*batch] bool: every float entry of ``keys`` is finite for that sample."""
     valid = torch.ones(td.batch_size, dtype=torch.bool, device=td.device)
+    present = set(td.keys(True, True))
     for key in keys:
-        x = td.get(key, None)
-        if x is None or not x.is_floating_point():
+        if key not in present and (key,) not in present:
+            continue
+        x = td.get(key)
+        if not x.is_floating_point():
             continue
         valid &= torch.isfinite(x).reshape(*x.shape[:batch_dims], -1).all(-1)
     return valid
@@ -142,6 +146,7 @@ class PPOUpdate:
         self.lr = cfg.lr
         self.generator = generator if generator is not None else torch.Generator()
         self._warned_stale = False
+        self._nonfinite_streak = 0  # consecutive steps skipped for a non-finite gradient
 
     @property
     def log_prob_key(self):
@@ -201,14 +206,24 @@ class PPOUpdate:
             self.cfg.gamma,
             self.cfg.lmbda,
         )
+        # a sample with a non-finite input, action, log-prob, reward, value or advantage (a NaN
+        # that reached the rollout, and the GAE steps before it) is dropped from the update
+        inputs = [*self._loss_in_keys, self.loss.tensor_keys.action, self.log_prob_key]
+        valid = _finite_rows(batch, inputs, 2)
+        valid &= torch.isfinite(reward).all(-1) & torch.isfinite(advantage).all(-1)
+        valid &= torch.isfinite(value).all(-1) & torch.isfinite(value_target).all(-1)
         weights = self.group_weights.to(advantage.device) if self.split else None
-        batch.set(VALUE_KEY, value)
-        batch.set("advantage", normalize_and_combine(advantage, weights))
-        batch.set("value_target", value_target)
-        flat_target = value_target.reshape(-1, value.shape[-1])
-        resid = (flat_target - value.reshape(-1, value.shape[-1])).var(0, correction=0)
+        advantage = torch.nan_to_num(advantage, nan=0.0, posinf=0.0, neginf=0.0)
+        batch.set(VALUE_KEY, torch.nan_to_num(value, nan=0.0, posinf=0.0, neginf=0.0))
+        batch.set("advantage", normalize_and_combine(advantage, weights, valid=valid))
+        batch.set("value_target", torch.nan_to_num(value_target, nan=0.0, posinf=0.0, neginf=0.0))
+        batch.set(VALID_KEY, valid)
+        keep = valid.reshape(-1)
+        flat_target = value_target.reshape(-1, value.shape[-1])[keep]
+        resid = (flat_target - value.reshape(-1, value.shape[-1])[keep]).var(0, correction=0)
         ev = 1.0 - resid / flat_target.var(0, correction=0).clamp_min(1e-8)
-        return {"ppo/explained_variance": ev.mean().item()}
+        dropped = keep.numel() - int(keep.sum())
+        return {"ppo/explained_variance": ev.mean().item(), "ppo/dropped_samples": dropped}
 
     def set_lr(self, lr: float) -> None:
         """The learning rate of every parameter group, clamped to ``[lr_min, lr_max]``."""
@@ -255,6 +270,15 @@ class PPOUpdate:
         keys = [*self._loss_in_keys, VALUE_KEY, "advantage", "value_target"]
         keys += [self.loss.tensor_keys.action, self.log_prob_key]
         flat = batch.select(*dict.fromkeys(keys)).reshape(-1)
+        valid = batch.get(VALID_KEY, None)
+        if valid is not None and not bool(valid.all()):
+            flat = flat[valid.reshape(-1)]
+            if flat.numel() == 0:
+                raise RuntimeError(
+                    "every sample of the batch holds a non-finite value (observation, action, "
+                    "reward or value): the policy or the env has diverged; resume from an "
+                    "earlier checkpoint, or lower ppo.lr"
+                )
         m = flat.numel()
         size = m // self.cfg.num_minibatches
         if size < 1:
@@ -268,9 +292,9 @@ class PPOUpdate:
             )
         names = ("clip_fraction", "entropy", "loss_objective", "loss_critic")
         sums = torch.zeros(len(names) + 2, device=flat.device)  # ..., grad_norm, approx_kl
-        count = 0
+        count = skipped = 0
         ratio_error = 0.0
-        for _ in range(self.cfg.num_epochs):
+        for epoch in range(self.cfg.num_epochs):
             perm = torch.randperm(m, generator=self.generator).to(flat.device)
             for i in range(self.cfg.num_minibatches):
                 self.optimizer.zero_grad(set_to_none=True)
@@ -279,17 +303,34 @@ class PPOUpdate:
                 )
                 # k3 estimator of KL(old || new): mean(r - 1 - log r) = mean_ratio - 1 + kl_approx
                 kl = all_reduce_mean(step[-1])
-                kl_value = kl.item()
-                if count == 0:  # no step taken yet: the ratio is 1 unless the data are stale
-                    ratio_error = abs(mean_ratio.item() - 1.0)
-                if self.cfg.adaptive_lr and math.isfinite(kl_value):
-                    self._adapt_lr(kl_value)
                 all_reduce_gradients(self.params)
                 grad_norm = torch.nn.utils.clip_grad_norm_(self.params, self.cfg.max_grad_norm)
+                # one host read per minibatch; the all-reduced gradient norm is the same on
+                # every rank, so every rank skips the same steps
+                kl_value, norm_value, ratio = torch.stack(
+                    [kl.detach(), grad_norm.detach(), mean_ratio]
+                ).tolist()
+                if epoch == 0 and i == 0:  # no step taken yet: the ratio is 1 unless stale
+                    ratio_error = abs(ratio - 1.0)
+                if not math.isfinite(norm_value):  # a non-finite loss or gradient: no step
+                    self.optimizer.zero_grad(set_to_none=True)
+                    skipped += 1
+                    self._nonfinite_streak += 1
+                    if self._nonfinite_streak >= self.cfg.max_nonfinite_steps:
+                        raise RuntimeError(
+                            f"{self._nonfinite_streak} PPO steps in a row had a non-finite loss "
+                            f"or gradient (ppo.max_nonfinite_steps={self.cfg.max_nonfinite_steps})"
+                            ": training has diverged; resume from an earlier checkpoint or lower "
+                            "ppo.lr"
+                        )
+                    continue
+                self._nonfinite_streak = 0
+                if self.cfg.adaptive_lr and math.isfinite(kl_value):
+                    self._adapt_lr(kl_value)
                 self.optimizer.step()
                 sums += torch.cat([step[:-1], grad_norm.detach().reshape(1), kl.reshape(1)])
                 count += 1
-        mean = (sums / count).tolist()
+        mean = (sums / count).tolist() if count else [math.nan] * sums.numel()
         metrics = {
             "ppo/clip_fraction": mean[0],
             "ppo/entropy": mean[1],
@@ -299,6 +340,7 @@ class PPOUpdate:
             "ppo/approx_kl": mean[5],
             "ppo/lr": self.lr,
             "ppo/initial_ratio_error": ratio_error,
+            "ppo/skipped_steps": skipped,
         }
         if ratio_error > 1e-3 and not self._warned_stale:
             self._warned_stale = True
