@@ -29,7 +29,7 @@ def test_merged_batches_match_float64_moments():
     torch.testing.assert_close(norm.obs__a__var, x_all.var(0, correction=0))
     torch.testing.assert_close(norm.obs__b__var, y_all.var(0, correction=0))
     out = norm.normalize(_td(xs[0].reshape(4, 5, 3), ys[0].reshape(4, 5, 2, 2)))
-    expected = (xs[0].double() - x_all.mean(0)) / (x_all.var(0, correction=0).sqrt() + 1e-2)
+    expected = (xs[0].double() - x_all.mean(0)) / x_all.var(0, correction=0).sqrt()  # std > floor
     torch.testing.assert_close(out["obs", "a"].reshape(-1, 3), expected.float())
 
 
@@ -58,8 +58,8 @@ def test_normalized_module_feeds_normalised_inputs_and_writes_only_outputs():
     identity = TensorDictModule(lambda x: x * 1.0, in_keys=[("obs", "a")], out_keys=["seen"])
     td = TensorDict({"obs": {"a": torch.tensor([[1.0], [3.0]])}}, batch_size=[2])
     NormalizedModule(norm, identity)(td)
-    # mean 2, std 1: (x - 2) / (1 + 0.01)
-    torch.testing.assert_close(td["seen"], torch.tensor([[-1.0], [1.0]]) / 1.01)
+    # mean 2, std 1 (above the floor): x - 2
+    torch.testing.assert_close(td["seen"], torch.tensor([[-1.0], [1.0]]))
     torch.testing.assert_close(td["obs", "a"], torch.tensor([[1.0], [3.0]]))
     two = TensorDictModule(lambda x: (x + 1.0, x - 1.0), in_keys=[("obs", "a")],
                            out_keys=["kept", ("latent", "dropped")])  # fmt: skip
@@ -76,7 +76,7 @@ def test_load_matching_keeps_shared_keys_and_starts_new_ones_fresh():
     old.update(TensorDict({"obs": {"a": torch.randn(8, 2) + 5.0}}, batch_size=[8]))
     new = ObservationNormalizer({("obs", "a"): (2,), ("obs", "c"): (3,)})
     loaded = new.load_matching(old.state_dict())
-    assert sorted(loaded) == ["obs__a__count", "obs__a__mean", "obs__a__var"]
+    assert sorted(loaded) == ["obs__a__count", "obs__a__mean", "obs__a__var", "rule"]
     torch.testing.assert_close(new.obs__a__mean, old.obs__a__mean)
     assert new.count(("obs", "a")) == 8 and new.count(("obs", "c")) == 0
 
@@ -87,7 +87,9 @@ def test_normalize_follows_every_change_of_the_statistics():
 
     def formula(norm, x):
         mean, var = norm.obs__a__mean, norm.obs__a__var
-        return (x - mean.to(x.dtype)) / (var.sqrt().to(x.dtype) + norm.eps)
+        floor, eps, clip = norm.rule.tolist()
+        scale = (var.sqrt().clamp_min(floor) + eps).to(x.dtype)
+        return ((x - mean.to(x.dtype)) / scale).clamp(-clip, clip)
 
     g = torch.Generator().manual_seed(1)
     norm = ObservationNormalizer({("obs", "a"): (3,)})
@@ -132,5 +134,31 @@ def test_normalize_converts_the_statistics_once():
     norm.normalize(td)
     with Ops() as ops:
         norm.normalize(td)
-    # a subtraction and a division per key; no casts, no square roots
-    assert sorted(ops.names) == ["aten.div", "aten.div", "aten.sub", "aten.sub"]
+    # a subtraction, a division and the clip per key; no casts, no square roots
+    assert sorted(ops.names) == ["aten.clamp"] * 2 + ["aten.div"] * 2 + ["aten.sub"] * 2
+
+
+def test_a_feature_that_never_varied_is_divided_by_the_floor_and_clipped():
+    """A zero-variance feature (the built-in set's wrist before this rule): 0.8 rad arrives as
+    0.8 / 0.05 = 16 sigmas, clipped to 10; a normal feature is untouched by floor and clip."""
+    norm = ObservationNormalizer({("obs", "a"): (2,)}, std_floor=0.05, clip=10.0)
+    data = torch.stack([torch.zeros(64), torch.linspace(-1.0, 1.0, 64)], dim=-1)
+    norm.update(TensorDict({"obs": {"a": data}}, [64]))
+    assert float(norm.obs__a__var[0]) == 0.0
+    x = torch.tensor([[0.8, 0.5], [0.04, -0.5]])
+    z = norm.normalize(TensorDict({"obs": {"a": x}}, [2]))["obs", "a"]
+    std1 = float(norm.obs__a__var[1].sqrt())
+    torch.testing.assert_close(z, torch.tensor([[10.0, 0.5 / std1], [0.8, -0.5 / std1]]))
+    torch.testing.assert_close(norm.sigmas(("obs", "a"), x)[0, 0], torch.tensor(16.0))
+    legacy = ObservationNormalizer({("obs", "a"): (2,)})
+    state = norm.state_dict()
+    del state["rule"]  # a checkpoint written before the rule was saved
+    legacy.load_state_dict(state)
+    assert legacy.rule.tolist() == [0.0, 0.01, float("inf")]
+    z_old = legacy.normalize(TensorDict({"obs": {"a": x}}, [2]))["obs", "a"]
+    assert float(z_old[0, 0]) == pytest.approx(80.0)  # (0.8 - 0) / (0 + 0.01): the old blow-up
+
+
+def test_the_rule_is_validated():
+    with pytest.raises(ValueError, match="std_floor"):
+        ObservationNormalizer({("obs", "a"): (1,)}, std_floor=0.0, eps=0.0)

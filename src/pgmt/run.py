@@ -327,6 +327,7 @@ def load_eval_policy(state: dict[str, Any], env):
 
 def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions) -> Path:
     """Evaluate ``checkpoint`` on the matched protocol of ``cfg.eval``; writes the result JSON."""
+    from pgmt.eval.coverage import SIGMA_WARN, reference_coverage, warn_uncovered
     from pgmt.eval.protocol import episode_specs
     from pgmt.eval.results import build_result, collect, write_result
     from pgmt.eval.runner import run_protocol
@@ -353,6 +354,10 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
                              min(ev.batch_size, num_episodes))  # fmt: skip
     env = build_env(eval_cfg, "inject", motions, seed=ev.protocol_seed)
     policy = load_eval_policy(state, env)
+    coverage = []
+    if policy.normalizer is not None:
+        coverage = reference_coverage(motions, policy.normalizer, env.layout.default_joint_pos)
+        warn_uncovered(coverage)
     horizon_steps = round(ev.horizon_s / env.dt)
     tags = [motions.tag_names[int(t)] for t in motions.tag_ids.tolist()]
     allowed = None
@@ -373,6 +378,7 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
         protocol_seed=ev.protocol_seed, episodes_per_cell=ev.episodes_per_cell,
         horizon_s=ev.horizon_s, horizon_steps=horizon_steps,
     )  # fmt: skip
+    result["reference_coverage"] = {"sigma": SIGMA_WARN, "clips": [c.as_dict() for c in coverage]}
     path = write_result(result, run_dir / ev.result_name)
     if cfg.row:
         stage1_dir = Path(cfg.cache_dir) / f"pretrain-{pretrain_key(cfg)}"

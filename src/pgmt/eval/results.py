@@ -23,7 +23,9 @@ Schema (``schema_version`` = :data:`SCHEMA_VERSION`), a JSON object with
   - ``training_cost``: ``stage``, ``iterations``, ``s_per_iteration``, ``peak_gpu_mem_gib``,
     ``envs_per_gpu``, ``world_size`` (`pgmt.eval.training`), or ``null`` if unknown;
   - ``training_curves``: columns ``iteration``, ``stage``, ``episode/length_mean``,
-    ``episode/timeout_rate`` copied from the run's ``metrics.jsonl`` at collection, or ``null``.
+    ``episode/timeout_rate`` copied from the run's ``metrics.jsonl`` at collection, or ``null``;
+  - optional ``reference_coverage``: ``sigma`` and per clip ``clips`` [{``clip``,
+    ``frames_outside``, ``max_sigma``, ``worst_feature``}] (`pgmt.eval.coverage`).
 - ``kind == "quoted"``: ``source`` (str citation) and ``values`` (a subset of
   :data:`VALUE_KEYS`, number or ``null``); no episodes.
 

@@ -93,6 +93,11 @@ class TrainerConfig:
     """Normalise observations with running mean/variance (saved in checkpoints)."""
     normalize_keys: list[str] | None = None
     """Keys to normalise, dot-joined ("obs.proprio"); None = every float leaf under "obs"."""
+    normalizer_std_floor: float = 0.05
+    """Smallest spread an observation feature is divided by (its own units: rad, rad/s, m):
+    a feature the training motions never moved cannot turn an unseen value into 80 sigmas."""
+    normalizer_clip: float = 10.0
+    """Bound on every normalised observation value (sigmas)."""
     save_every: int = 500
     """Save a checkpoint every this many iterations (and at the end and on SIGINT/SIGTERM)."""
     plot_every: int = 100

@@ -21,33 +21,64 @@ def _key_name(key: NestedKey) -> str:
     return ".".join(key) if isinstance(key, tuple) else str(key)
 
 
+# the rule checkpoints written before the floor and clip existed were trained with
+LEGACY_RULE = (0.0, 1e-2, float("inf"))  # (std_floor, eps, clip): (x - mean) / (std + 1e-2)
+
+
 class ObservationNormalizer(nn.Module):
     """Per-element running mean/variance of selected observation keys.
+
+    ``normalize`` maps ``x`` to ``clamp((x - mean) / (max(std, std_floor) + eps), ±clip)``. The
+    rule is a buffer saved with the statistics, so a checkpoint normalises as it was trained
+    (one written before the rule was saved loads as `LEGACY_RULE`).
 
     Args:
         feature_shapes: ``{key: shape}`` with the per-sample shape of each observation
             (batch dims excluded), e.g. ``{("obs", "proprio"): (96,)}``.
-        eps: added to the standard deviation, ``(x - mean) / (std + eps)`` (rsl_rl's
-            convention: a feature that never varied is not blown up when it starts to).
+        std_floor: smallest spread a feature is divided by (in the feature's units): a
+            feature the training data never moved (a joint no clip uses, flat-ground heights)
+            would otherwise turn any later change into tens of sigmas.
+        clip: bound on every normalised value (sigmas): what an input unlike any seen in
+            training can do to the network.
+        eps: added to the divisor (rsl_rl's convention; kept for the legacy rule).
     """
 
     def __init__(
         self,
         feature_shapes: dict[NestedKey, Sequence[int]],
-        eps: float = 1e-2,
+        std_floor: float = 0.05,
+        clip: float = 10.0,
+        eps: float = 0.0,
     ) -> None:
         super().__init__()
         if not feature_shapes:
             raise ValueError("ObservationNormalizer needs at least one key in feature_shapes")
+        if not (std_floor >= 0 and eps >= 0 and clip > 0) or std_floor + eps <= 0:
+            raise ValueError(
+                f"normaliser rule std_floor={std_floor}, eps={eps}, clip={clip}: need "
+                "std_floor >= 0, eps >= 0 with one of them > 0, and clip > 0"
+            )
         self.keys: list[NestedKey] = list(feature_shapes)
-        self.eps = eps
         self._names = {key: _key_name(key).replace(".", "__") for key in self.keys}
         for key, shape in feature_shapes.items():
             name = self._names[key]
             self.register_buffer(f"{name}__mean", torch.zeros(tuple(shape), dtype=torch.float64))
             self.register_buffer(f"{name}__var", torch.ones(tuple(shape), dtype=torch.float64))
             self.register_buffer(f"{name}__count", torch.zeros((), dtype=torch.float64))
-        self._scaled: dict = {}  # (key, dtype) -> (mean, std + eps) in dtype; see `_shift_scale`
+        self.register_buffer("rule", torch.tensor([std_floor, eps, clip], dtype=torch.float64))
+        self._scaled: dict = {}  # (key, dtype) -> (mean, divisor) in dtype; see `_shift_scale`
+
+    @property
+    def std_floor(self) -> float:
+        return float(self.rule[0])
+
+    @property
+    def eps(self) -> float:
+        return float(self.rule[1])
+
+    @property
+    def clip(self) -> float:
+        return float(self.rule[2])
 
     def _stats(self, key: NestedKey) -> tuple[torch.Tensor, torch.Tensor]:
         name = self._names[key]
@@ -58,11 +89,14 @@ class ObservationNormalizer(nn.Module):
         return getattr(self, f"{self._names[key]}__count").item()
 
     def load_matching(self, state: dict[str, torch.Tensor]) -> list[str]:
-        """Load the statistics of the keys ``state`` shares with this normaliser (same shapes).
+        """Load the statistics of the keys ``state`` shares with this normaliser (same shapes)
+        and its rule (the legacy one where ``state`` has none).
 
         For a new stage that adds observations: shared keys keep their statistics, new keys
-        start fresh. Returns the buffer names loaded.
+        start fresh, and the weights trained on them see their inputs scaled as before.
+        Returns the buffer names loaded.
         """
+        state = _with_rule(dict(state))
         own = self.state_dict()
         loaded = [k for k, v in state.items() if k in own and own[k].shape == v.shape]
         self.load_state_dict({**own, **{k: state[k] for k in loaded}})
@@ -74,13 +108,16 @@ class ObservationNormalizer(nn.Module):
         cached = self._scaled.get((key, dtype))
         if cached is None:
             mean, var = self._stats(key)
-            cached = (mean.to(dtype), var.sqrt().to(dtype) + self.eps)
+            floor, eps, _ = self.rule
+            cached = (mean.to(dtype), (var.sqrt().clamp_min(floor) + eps).to(dtype))
             self._scaled[(key, dtype)] = cached
         return cached
 
-    def _load_from_state_dict(self, *args, **kwargs) -> None:
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
         self._scaled.clear()
-        super()._load_from_state_dict(*args, **kwargs)
+        if prefix + "rule" not in state_dict:  # written before the rule was saved
+            state_dict[prefix + "rule"] = torch.tensor(LEGACY_RULE, dtype=torch.float64)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def _apply(self, fn, recurse: bool = True):
         self._scaled.clear()
@@ -89,11 +126,28 @@ class ObservationNormalizer(nn.Module):
     def normalize(self, td: TensorDictBase) -> TensorDictBase:
         """A shallow copy of ``td`` with the selected keys normalised (input left untouched)."""
         out = td.copy()
+        clip = self._clip_value()
         for key in self.keys:
             x = td.get(key)
             shift, scale = self._shift_scale(key, x.dtype)
-            out.set(key, (x - shift) / scale)
+            z = (x - shift) / scale
+            out.set(key, z if clip is None else z.clamp(-clip, clip))
         return out
+
+    def _clip_value(self) -> float | None:
+        """The clip as a Python float (None: none), read from the buffer once per change."""
+        cached = self._scaled.get("clip", False)
+        if cached is False:
+            c = float(self.rule[2])
+            cached = None if c == float("inf") else c
+            self._scaled["clip"] = cached
+        return cached
+
+    def sigmas(self, key: NestedKey, x: torch.Tensor) -> torch.Tensor:
+        """``|x - mean| / divisor`` of ``key`` before the clip (how far ``x`` lies outside the
+        statistics, per element)."""
+        shift, scale = self._shift_scale(key, x.dtype)
+        return ((x - shift) / scale).abs()
 
     @torch.no_grad()
     def update(self, td: TensorDictBase) -> None:
@@ -139,6 +193,12 @@ class ObservationNormalizer(nn.Module):
             mean.copy_(new_mean)
             var.copy_(m2 / total if n_a > 0 else var_b)
             count.copy_(total)
+
+
+def _with_rule(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    if "rule" not in state:
+        state["rule"] = torch.tensor(LEGACY_RULE, dtype=torch.float64)
+    return state
 
 
 class NormalizedModule(TensorDictModuleBase):

@@ -162,7 +162,11 @@ class Trainer:
 
         self.normalizer = None
         if cfg.normalize_observations:
-            self.normalizer = ObservationNormalizer(_observation_shapes(env, cfg.normalize_keys))
+            self.normalizer = ObservationNormalizer(
+                _observation_shapes(env, cfg.normalize_keys),
+                std_floor=cfg.normalizer_std_floor,
+                clip=cfg.normalizer_clip,
+            )
             self.normalizer.to(self.device)
         num_values = self._probe_value_heads()
         self.model = (

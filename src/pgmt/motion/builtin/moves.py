@@ -1,5 +1,5 @@
-"""Non-locomotion clip generators: standing, weight shifts, squats, arm gestures, punches,
-jumps, hops, a kick and a kneel-and-rise. Each returns a `KinematicPlan`."""
+"""Non-locomotion clip generators: standing, weight shifts, squats, arm gestures, wrist and waist
+circles, punches, jumps, hops, a kick and a kneel-and-rise. Each returns a `KinematicPlan`."""
 
 from __future__ import annotations
 
@@ -101,6 +101,7 @@ def arm_wave(info: RobotInfo) -> KinematicPlan:
     _set_joints(plan, key, {
         "right_shoulder_roll_joint": -1.2 * up, "right_shoulder_yaw_joint": 1.2 * up,
         "right_elbow_joint": -1.0 * up + wave, "waist_roll_joint": 0.05 * up,
+        "right_wrist_roll_joint": 0.8 * wave, "right_wrist_yaw_joint": 0.4 * wave,
     })  # fmt: skip
     return plan
 
@@ -116,6 +117,7 @@ def arms_raise(info: RobotInfo) -> KinematicPlan:
         "left_elbow_joint": 0.8 * fwd + 0.9 * side, "right_elbow_joint": 0.8 * fwd + 0.9 * side,
         "left_shoulder_roll_joint": 1.2 * side + 0.35 * fwd,
         "right_shoulder_roll_joint": -1.2 * side - 0.35 * fwd,
+        "left_shoulder_yaw_joint": 0.5 * side, "right_shoulder_yaw_joint": -0.5 * side,
     })  # fmt: skip
     _set_pelvis(plan, key, pitch=-0.04 * fwd)
     return plan
@@ -139,6 +141,7 @@ def punches(info: RobotInfo) -> KinematicPlan:
         "right_shoulder_pitch_joint": rsp, "right_elbow_joint": rel,
         "left_shoulder_roll_joint": -0.1 * guard, "right_shoulder_roll_joint": 0.1 * guard,
         "waist_yaw_joint": -0.35 * left + 0.35 * right,
+        "left_wrist_roll_joint": 0.6 * left, "right_wrist_roll_joint": -0.6 * right,
     })  # fmt: skip
     _set_pelvis(plan, key, dz=-0.03 * guard, yaw=-0.1 * left + 0.1 * right)
     return plan
@@ -154,6 +157,27 @@ def torso_twist(info: RobotInfo) -> KinematicPlan:
         "waist_yaw_joint": 0.9 * tw, "left_shoulder_roll_joint": 1.0 * out,
         "right_shoulder_roll_joint": -1.0 * out, "left_elbow_joint": 0.6 * out,
         "right_elbow_joint": 0.6 * out,
+    })  # fmt: skip
+    return plan
+
+
+def wrists_and_waist(info: RobotInfo) -> KinematicPlan:
+    """Arms half raised, wrists circling (roll, pitch, yaw), shoulders turning in and out, the
+    waist rolling and bending (tag ``upper_body``): the joints the other clips barely move, so
+    the observation normaliser sees them vary."""
+    plan = standing_plan("wrists_and_waist", "upper_body", 8.0, info)
+    key = [0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]
+    up = np.array([0, 1, 1, 1, 1, 1, 1, 0, 0], float)
+    a = np.array([0, 0, 1, -1, 1, -1, 0, 0, 0], float)  # one phase of the circles
+    b = np.array([0, 1, -1, 1, -1, 1, -1, 0, 0], float)  # the other
+    _set_joints(plan, key, {
+        "left_shoulder_pitch_joint": -0.8 * up, "right_shoulder_pitch_joint": -0.8 * up,
+        "left_elbow_joint": 0.5 * up, "right_elbow_joint": 0.5 * up,
+        "left_shoulder_yaw_joint": 0.6 * a, "right_shoulder_yaw_joint": -0.6 * a,
+        "left_wrist_roll_joint": 0.9 * a, "right_wrist_roll_joint": -0.9 * b,
+        "left_wrist_pitch_joint": 0.7 * b, "right_wrist_pitch_joint": 0.7 * a,
+        "left_wrist_yaw_joint": 0.6 * a, "right_wrist_yaw_joint": -0.6 * b,
+        "waist_roll_joint": 0.2 * b, "waist_pitch_joint": 0.2 * a,
     })  # fmt: skip
     return plan
 
@@ -406,5 +430,5 @@ def kneel_and_rise(info: RobotInfo, knee_height_m: float = 0.045) -> KinematicPl
 
 ALL_MOVES = (
     stand_idle, weight_shift_lateral, weight_shift_fore_aft, squats, arm_wave, arms_raise,
-    punches, torso_twist, jump_vertical, jump_forward, jump_turn, hops, front_kick, kneel_and_rise,
+    punches, torso_twist, wrists_and_waist, jump_vertical, jump_forward, jump_turn, hops, front_kick, kneel_and_rise,
 )  # fmt: skip
