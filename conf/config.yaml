@@ -1,11 +1,13 @@
 # pgmt's root config. Every default value lives in the subpackages' config dataclasses
 # (stored as `pgmt_defaults` by pgmt.run); this file and the groups below only compose.
 #   python -m pgmt.run                       stage-1 training on the built-in motions
+#   python -m pgmt.run motion=lafan1         ... on LAFAN1-G1 ($PGMT_LAFAN1_DIR)
 #   python -m pgmt.run +ablation=cnn         one paper row, end to end
 #   python -m pgmt.run train=smoke ...       one tiny iteration (CPU smoke test)
 #   python -m pgmt.run task=eval checkpoint=PATH
 defaults:
   - pgmt_defaults
+  - motion: builtin
   - train: default
   - _self_
 

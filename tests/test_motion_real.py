@@ -55,3 +55,63 @@ def test_dance_clip_imports(cfg):
     assert np.isfinite(clip.joint_vel).all() and np.isfinite(clip.body_ang_vel_w).all()
     q = clip.body_quat_w
     np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, atol=1e-5)
+
+
+LAFAN1 = SHARED / "lafan1_g1"
+
+
+def _lafan1_cfg(*overrides: str):
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from pgmt.run import conf_dir
+    from pgmt.runconfig import parse
+
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=["motion=lafan1", *overrides])
+    return parse(OmegaConf.to_container(cfg, resolve=True))
+
+
+@pytest.mark.skipif(not LAFAN1.is_dir(), reason=f"{LAFAN1} not present")
+def test_motion_lafan1_groups_every_clip_by_its_action_name(monkeypatch):
+    """The 36 clips of the training set fall into the four motion groups by their action names
+    (walk/run/sprint, jumps/fight, dance, fallAndGetUp), each clip matched by exactly one rule."""
+    from fnmatch import fnmatchcase
+
+    monkeypatch.setenv("PGMT_LAFAN1_DIR", str(LAFAN1))
+    cfg = _lafan1_cfg()
+    assert cfg.motion.dataset == str(LAFAN1)
+    names = sorted(p.stem for p in LAFAN1.glob("*.csv"))
+    groups = {}
+    for name in names:
+        hits = [tag for pattern, tag in cfg.motion.tag_rules.items() if fnmatchcase(name, pattern)]
+        assert len(hits) == 1, (name, hits)
+        groups[hits[0]] = groups.get(hits[0], 0) + 1
+    assert groups == {"locomotion": 17, "dynamic": 6, "expressive": 8, "ground": 5}
+
+
+@pytest.mark.skipif(not LAFAN1.is_dir(), reason=f"{LAFAN1} not present")
+def test_motion_lafan1_loads_with_its_groups(monkeypatch, tmp_path):
+    from pgmt.motion.library import MotionLibrary, load_dataset
+
+    monkeypatch.setenv("PGMT_LAFAN1_DIR", str(LAFAN1))
+    picked = [str(LAFAN1 / f"{n}.csv") for n in ("dance1_subject1", "walk3_subject1",
+                                                 "fallAndGetUp1_subject4", "jumps1_subject2")]  # fmt: skip
+    cfg = _lafan1_cfg(f"motion.dataset=[{','.join(picked)}]", "motion.max_frames=300",
+                      f"motion.cache_dir={tmp_path}")  # fmt: skip
+    lib = MotionLibrary(load_dataset(cfg.motion))
+    # the heuristic called dance1_subject1 and walk3_subject1 'ground' (long real clips)
+    assert dict(zip(lib.clip_names, lib.tags, strict=True)) == {
+        "dance1_subject1": "expressive", "walk3_subject1": "locomotion",
+        "fallAndGetUp1_subject4": "ground", "jumps1_subject2": "dynamic",
+    }  # fmt: skip
+
+
+def test_motion_lafan1_without_a_folder_says_how_to_give_one(monkeypatch):
+    from pgmt.motion.formats import MotionFormatError
+    from pgmt.motion.library import load_dataset
+
+    monkeypatch.delenv("PGMT_LAFAN1_DIR", raising=False)
+    cfg = _lafan1_cfg()
+    with pytest.raises(MotionFormatError, match="PGMT_LAFAN1_DIR.*motion.dataset=PATH"):
+        load_dataset(cfg.motion)

@@ -180,6 +180,15 @@ def build_policy_for(cfg: RunConfig, env, stage: str):
     return policy
 
 
+def motion_set_record(cfg: RunConfig, motions) -> dict[str, Any]:
+    """What a run or a result says of its motions: the set's content id, the dataset, the
+    tag rules and each clip's motion group."""
+    return {
+        "id": motions.set_id, "dataset": cfg.motion.dataset, "tag_rules": cfg.motion.tag_rules,
+        "clips": list(motions.clip_names), "tags": list(motions.tags),
+    }  # fmt: skip
+
+
 def load_motions(cfg: RunConfig):
     from pgmt.motion import MotionLibrary
 
@@ -217,10 +226,9 @@ def train_stage(
         section["stage"] = stage
     if dist_info.is_main:
         write_run_info(run_dir, resolved, cfg.seed, dist_info.world_size)
-        (run_dir / "motion_set.json").write_text(json.dumps({
-            "id": motions.set_id, "dataset": cfg.motion.dataset,
-            "clips": list(motions.clip_names),
-        }, indent=2) + "\n")  # fmt: skip
+        (run_dir / "motion_set.json").write_text(
+            json.dumps(motion_set_record(cfg, motions), indent=2) + "\n"
+        )
     # trainer.time_budget_s bounds this invocation (a stop on it is resumed by rerunning);
     # the CPU's stage budget ends the stage
     call_budget, stage_budget = cfg.trainer.time_budget_s, stage_budget_s(cfg, cfg.device)
@@ -378,6 +386,7 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
         protocol_seed=ev.protocol_seed, episodes_per_cell=ev.episodes_per_cell,
         horizon_s=ev.horizon_s, horizon_steps=horizon_steps,
     )  # fmt: skip
+    result["motion_set"] = motion_set_record(cfg, motions)
     result["reference_coverage"] = {"sigma": SIGMA_WARN, "clips": [c.as_dict() for c in coverage]}
     path = write_result(result, run_dir / ev.result_name)
     if cfg.row:

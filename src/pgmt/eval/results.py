@@ -24,6 +24,8 @@ Schema (``schema_version`` = :data:`SCHEMA_VERSION`), a JSON object with
     ``envs_per_gpu``, ``world_size`` (`pgmt.eval.training`), or ``null`` if unknown;
   - ``training_curves``: columns ``iteration``, ``stage``, ``episode/length_mean``,
     ``episode/timeout_rate`` copied from the run's ``metrics.jsonl`` at collection, or ``null``;
+  - optional ``motion_set``: the evaluated motions' ``id``, ``dataset``, ``tag_rules``,
+    ``clips`` and ``tags`` (each clip's motion group);
   - optional ``reference_coverage``: ``sigma`` and per clip ``clips`` [{``clip``,
     ``frames_outside``, ``max_sigma``, ``worst_feature``}] (`pgmt.eval.coverage`).
 - ``kind == "quoted"``: ``source`` (str citation) and ``values`` (a subset of

@@ -56,9 +56,9 @@ class ValidationConfig:
 class MotionConfig:
     """Which motions to load and how to process them."""
 
-    dataset: str | list[str] = "builtin"
+    dataset: str | list[str] | None = "builtin"
     """A file, a folder, a glob, a text file listing paths (one per line), ``"builtin"``, or a
-    list of any of these."""
+    list of any of these. ``motion=lafan1`` reads it from ``$PGMT_LAFAN1_DIR``."""
     fps: float = 50.0
     """Output frame rate (Hz) = the control rate; every clip is resampled to it."""
     cache_dir: str | None = None
@@ -66,7 +66,11 @@ class MotionConfig:
     max_frames: int | None = None
     """Import at most this many source frames per clip (``None`` = all)."""
     tag: str | None = None
-    """Behaviour tag given to imported clips; ``None`` = a heuristic guess from the motion."""
+    """Behaviour tag given to imported clips; ``None`` = ``tag_rules``, else a heuristic guess
+    from the motion."""
+    tag_rules: dict[str, str] = field(default_factory=dict)
+    """Clip-name glob -> behaviour tag (the clip's motion group), first match wins, e.g.
+    ``{"walk*": "locomotion"}``; clips no rule matches keep the file's or the heuristic tag."""
     contacts: ContactConfig = field(default_factory=ContactConfig)
     """Reference foot-contact rule."""
     validation: ValidationConfig = field(default_factory=ValidationConfig)

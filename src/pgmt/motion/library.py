@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import fnmatch
 import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
@@ -11,6 +13,7 @@ from torch import Tensor
 
 from pgmt import rotations as rot
 from pgmt.motion.config import MotionConfig
+from pgmt.motion.formats import MotionFormatError
 from pgmt.motion.process import ProcessedClip
 
 
@@ -180,6 +183,12 @@ def load_dataset(cfg: MotionConfig, progress: bool = False) -> list[ProcessedCli
     from pgmt.motion.cache import load_clip
     from pgmt.motion.formats import resolve_dataset
 
+    if cfg.dataset is None:
+        raise MotionFormatError(
+            "motion.dataset is not set: motion=lafan1 takes the folder of LAFAN1-G1 CSVs from "
+            "$PGMT_LAFAN1_DIR (e.g. export PGMT_LAFAN1_DIR=.../LAFAN1_Retargeting_Dataset/g1), "
+            "or pass motion.dataset=PATH"
+        )
     clips: list[ProcessedClip] = []
     entries = resolve_dataset(cfg.dataset)
     it = entries
@@ -194,7 +203,17 @@ def load_dataset(cfg: MotionConfig, progress: bool = False) -> list[ProcessedCli
             clips.extend(builtin_clips(cfg))
         else:
             clips.append(load_clip(entry, cfg))
+    if cfg.tag_rules and not cfg.tag:
+        clips = [apply_tag_rules(c, cfg.tag_rules) for c in clips]
     return clips
+
+
+def apply_tag_rules(clip: ProcessedClip, rules: dict[str, str]) -> ProcessedClip:
+    """``clip`` with the tag of the first rule whose glob matches its name (else unchanged)."""
+    for pattern, tag in rules.items():
+        if fnmatch.fnmatchcase(clip.name, pattern):
+            return dataclasses.replace(clip, tags=(tag,))
+    return clip
 
 
 def _motion_set_id(clips: Sequence[ProcessedClip]) -> str:
