@@ -11,6 +11,10 @@
 # TRAIN_S > 0 trains for that many seconds, resuming RUN when it holds a checkpoint; STAGE and
 # EXTRA pass a stage and extra Hydra overrides; LAUNCH is the launcher (default `python`, e.g.
 # "python -m torch.distributed.run --standalone --nproc_per_node=1"); END: see the training below.
+# DATA (optional): a .tar.xz of motion clips unpacked into /tmp/pgmt-data once per machine;
+# PGMT_LAFAN1_DIR then points at its lafan1_g1/ folder (for EXTRA="motion=lafan1").
+# BEFORE_SRC (optional): another checkout's src/ (an ignored folder carried along) that the
+# env-before benchmark runs, for a before/after comparison on the same card.
 # Results go under $OUT (at most 8 files). RUN (default benchmarks/runs/stage1) is a tracked
 # folder: it travels with the checkout, and committing it (its latest checkpoint only) is what
 # lets the next session's fresh checkout resume it; an ignored folder such as runs/ does not
@@ -24,14 +28,20 @@ export NCCL_NVLS_ENABLE=0 TORCH_SYMM_MEM_DISABLE_MULTICAST=1 NVSHMEM_DISABLE_NVL
 OUT=${OUT:?run on the device machine: OUT is its result folder}
 RUN=${RUN:-benchmarks/runs/stage1}
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/device.txt"
+if [ -n "${DATA:-}" ]; then
+  [ -d /tmp/pgmt-data ] || { mkdir -p /tmp/pgmt-data && tar xJf "$DATA" -C /tmp/pgmt-data; }
+  export PGMT_LAFAN1_DIR=/tmp/pgmt-data/lafan1_g1
+  echo "motion data: $(ls $PGMT_LAFAN1_DIR | wc -l) files in $PGMT_LAFAN1_DIR"
+fi
 for b in ${BENCH:-}; do
   case $b in
-    env|env-eager|env-compile) flag=""; [ $b = env-eager ] && flag=--no-cuda-graphs
+    env|env-eager|env-compile|env-before) flag=""; [ $b = env-eager ] && flag=--no-cuda-graphs
          [ $b = env-compile ] && flag=--compile
-         for n in ${BENCH_WORLDS:-1024 8192}; do
-           timeout 200 python -m pgmt.bench env --device cuda --backend mjwarp --worlds $n \
-             --steps 50 --repeats 3 --json $flag
-         done > "$OUT/bench_$b.jsonl" 2>&1; grep '^{' "$OUT/bench_$b.jsonl" | cut -c1-600 ;;
+         src=$PWD/src; [ $b = env-before ] && src=$PWD/${BEFORE_SRC:?env-before needs BEFORE_SRC}
+         for n in ${BENCH_WORLDS:-1024 8192}; do for stage in ${BENCH_STAGES:-pretrain}; do
+           PYTHONPATH=$PWD/.devkit/site:$src timeout 200 python -m pgmt.bench env --device cuda \
+             --backend mjwarp --worlds $n --stage $stage --steps 50 --repeats 3 --json $flag
+         done; done > "$OUT/bench_$b.jsonl" 2>&1; grep '^{' "$OUT/bench_$b.jsonl" | cut -c1-600 ;;
     env-profile) n=${BENCH_WORLDS:-8192}; n=${n##* }  # the largest N only
          timeout 200 python -m pgmt.bench env --device cuda --backend mjwarp \
            --worlds $n --steps 50 --repeats 3 --profile 20 \
