@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from pgmt.motion.cache import BEYONDMIMIC_KEYS, load_processed, save_processed
-from pgmt.motion.config import MotionConfig
+from pgmt.motion.config import MotionConfig, ValidationConfig
 from pgmt.motion.formats import (
     MotionFormatError,
     MotionWarning,
@@ -287,3 +288,42 @@ def test_dataset_specs(tmp_path, raw):
         resolve_dataset(tmp_path / "nope")
     with pytest.raises(MotionFormatError, match="glob matches no files"):
         resolve_dataset(str(tmp_path / "*.npz"))
+
+
+# --- what no motion can be ---------------------------------------------------------------------
+
+
+def test_root_speed_limit_between_frames(raw):
+    raw.root_pos_w[20:, 1] += 0.4  # 0.4 m in one frame at 30 fps = 12 m/s: a fast, real step
+    process_clip(raw)
+    fast = synthetic_raw_clip(num_frames=40, fps=30.0)
+    fast.root_pos_w[20:, 1] += 0.6  # 18 m/s
+    with pytest.raises(MotionFormatError, match=r"frames 19-20: the root jumps 0\.6 m \(18\.\d+"):
+        process_clip(fast)
+
+
+def test_upside_down_clip_is_refused_unless_the_checks_are_turned_off(raw):
+    yaw = raw.root_quat_w  # (cos, 0, 0, sin) of the heading; times a half turn about y:
+    raw.root_quat_w = np.stack([0 * yaw[:, 0], -yaw[:, 3], yaw[:, 0], 0 * yaw[:, 0]], 1)
+    raw.root_pos_w[:, 2] += 0.5  # feet up in the air, head at the standing pelvis height
+    checks = [  # (turned off so far, what refuses the clip next)
+        ({}, "frame 0: the pelvis is tilted 180 deg.*other order"),  # reordered, it is upright
+        ({"quat_order_margin": 2.0}, "frame 0: the pelvis is upside down in 40 of 40"),
+        ({"max_upside_down_fraction": 1.0}, "frame 0: both feet are above the pelvis in 40 of 40"),
+    ]
+    off: dict = {}
+    for more, pattern in checks:
+        off.update(more)
+        with pytest.raises(MotionFormatError, match=pattern):
+            process_clip(replace(raw), MotionConfig(validation=ValidationConfig(**off)))
+    off["max_feet_above_pelvis_fraction"] = 1.0
+    clip = process_clip(raw, MotionConfig(validation=ValidationConfig(**off)))
+    assert (clip.body_pos_w[:, 6, 2] > clip.body_pos_w[:, 0, 2]).all()  # a handstand, kept
+
+
+def test_source_rate_and_duration_are_bounded():
+    with pytest.raises(MotionFormatError, match=r"<synthetic>: source frame rate fps=0\.5"):
+        process_clip(synthetic_raw_clip(num_frames=40, fps=0.5))
+    short = MotionConfig(validation=ValidationConfig(max_duration_s=1.0))
+    with pytest.raises(MotionFormatError, match=r"last 2 s, more than max_duration_s=1"):
+        process_clip(synthetic_raw_clip(num_frames=61, fps=30.0), short)

@@ -115,3 +115,33 @@ def test_motion_lafan1_without_a_folder_says_how_to_give_one(monkeypatch):
     cfg = _lafan1_cfg()
     with pytest.raises(MotionFormatError, match="PGMT_LAFAN1_DIR.*motion.dataset=PATH"):
         load_dataset(cfg.motion)
+
+
+@pytest.mark.skipif(not LAFAN1.is_dir(), reason=f"{LAFAN1} not present")
+def test_every_lafan1_clip_passes_validation_and_its_mix_ups_do_not():
+    """The physical checks refuse none of the 36 real clips (the dance clip's wrist-roll speed
+    spikes included) and every clip's quaternion-order and degrees mix-ups."""
+    from dataclasses import replace
+
+    from pgmt.motion.config import ValidationConfig
+    from pgmt.motion.formats import MotionFormatError, read_lafan_csv
+    from pgmt.motion.process import g1_info, validate_and_repair
+
+    info, cfg = g1_info(), ValidationConfig()
+    paths = sorted(LAFAN1.glob("*.csv"))
+    assert len(paths) == 36
+    for path in paths:
+        raw = read_lafan_csv(path)
+        q = raw.root_quat_w.copy()
+        validate_and_repair(replace(raw, warnings=[]), info, cfg)  # no error
+        # the file written w x y z: read as x y z w, the reader's w x y z is (z, w, x, y)
+        w_first = replace(raw, root_quat_w=q[:, [3, 0, 1, 2]], warnings=[])
+        with pytest.raises(MotionFormatError, match="looks w-first"):
+            validate_and_repair(w_first, info, cfg)
+        # an npz storing x y z w where w x y z belongs
+        w_last = replace(raw, source_format="holosoma_npz", root_quat_w=q[:, [1, 2, 3, 0]])
+        with pytest.raises(MotionFormatError, match="looks x y z w"):
+            validate_and_repair(w_last, info, cfg)
+        degrees = replace(raw, joint_pos=np.rad2deg(raw.joint_pos), warnings=[])
+        with pytest.raises(MotionFormatError, match="np.deg2rad"):
+            validate_and_repair(degrees, info, cfg)

@@ -17,11 +17,15 @@ from __future__ import annotations
 import glob
 import hashlib
 import warnings
+import zipfile
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from pgmt.motion.config import FPS_RANGE_HZ
 
 NUM_JOINTS = 29
 LAFAN_FPS = 30.0
@@ -34,6 +38,11 @@ class MotionFormatError(ValueError):
 
 class MotionWarning(UserWarning):
     """An explicit repair of a motion file (renormalised quaternions, clipped joints, ...)."""
+
+
+BAD_FILE_ERRORS = (ValueError, OSError, EOFError, KeyError, zipfile.BadZipFile, zlib.error)
+"""What numpy, zipfile and zlib raise on a damaged, truncated or pickled file (readers turn them
+into `MotionFormatError`; ``MotionFormatError`` is a ``ValueError``, so it is one of them)."""
 
 
 def joint_names() -> tuple[str, ...]:
@@ -111,7 +120,7 @@ def detect_format(path: str | Path) -> str:
                     "BeyondMimic/mjlab npz (joint_pos [T, 29], body_pos_w, body_quat_w, fps) or a "
                     "holosoma npz (joint_pos [T, 36] qpos, joint_names, fps)"
                 )
-            shape = data["joint_pos"].shape
+            shape = _npz_member(path, data, "joint_pos").shape
         if len(shape) == 2 and shape[1] == 7 + NUM_JOINTS:
             return "holosoma_npz"
         if len(shape) == 2 and shape[1] == NUM_JOINTS:
@@ -149,8 +158,8 @@ def read_lafan_csv(
             data = np.loadtxt(path, delimiter=",", ndmin=2, max_rows=max_frames, dtype=np.float64)
         except ValueError as err:
             raise MotionFormatError(
-                f"{path}: not a numeric comma-separated table ({err}); a LAFAN1-G1 CSV has no "
-                "header and 36 numeric columns per row"
+                f"{path}: not a numeric comma-separated table ({_numpy_reason(err)}); a "
+                "LAFAN1-G1 CSV has no header and 36 numeric columns per row"
             ) from err
     if data.size == 0:
         raise MotionFormatError(f"{path}: no frames; a LAFAN1-G1 CSV needs at least one row")
@@ -184,14 +193,13 @@ def read_beyondmimic_npz(
                     f"{path}: missing array {key!r}; a BeyondMimic/mjlab npz carries joint_pos, "
                     "body_pos_w, body_quat_w (root = body 0) and fps"
                 )
-        sl = slice(0, max_frames)
-        jp = np.asarray(data["joint_pos"][sl], dtype=np.float64)
-        bpos = np.asarray(data["body_pos_w"][sl], dtype=np.float64)
-        bquat = np.asarray(data["body_quat_w"][sl], dtype=np.float64)
+        jp = _npz_array(path, data, "joint_pos", max_frames)
+        bpos = _npz_array(path, data, "body_pos_w", max_frames)
+        bquat = _npz_array(path, data, "body_quat_w", max_frames)
         file_fps = _npz_fps(path, data)
         names = _npz_names(path, data, "joint_names")
         body_names = _npz_names(path, data, "body_names")
-        tags = tuple(str(t) for t in data["tags"]) if "tags" in data.files else ()
+        tags = _npz_names(path, data, "tags") or ()
     _check_frames(path, jp, NUM_JOINTS, "joint_pos")
     if bpos.ndim != 3 or bpos.shape[2] != 3 or bpos.shape[0] != jp.shape[0] or bpos.shape[1] < 1:
         raise MotionFormatError(
@@ -227,7 +235,7 @@ def read_holosoma_npz(
     """Read a holosoma npz (``joint_pos [T, 36]`` = qpos with a w x y z root quaternion)."""
     path = Path(path)
     with _open_npz(path) as data:
-        qpos = np.asarray(data["joint_pos"][slice(0, max_frames)], dtype=np.float64)
+        qpos = _npz_array(path, data, "joint_pos", max_frames)
         file_fps = _npz_fps(path, data)
         names = _npz_names(path, data, "joint_names")
     _check_frames(path, qpos, 7 + NUM_JOINTS, "joint_pos (qpos)")
@@ -278,39 +286,73 @@ def reorder_joints(
     return joint_pos[:, order].copy()
 
 
+def _numpy_reason(err: Exception) -> str:
+    """numpy's reason for refusing a table, without its advice (``usecols``) and cut short."""
+    return str(err).split("; use `usecols`")[0][:160]
+
+
 def _open_npz(path: Path):
     if not path.is_file():
         raise MotionFormatError(f"{path}: no such file")
     if path.stat().st_size == 0:
         raise MotionFormatError(f"{path}: empty file; expected an npz archive")
+    with open(path, "rb") as f:
+        magic = f.read(4)
+    if magic != b"PK\x03\x04":  # np.load would take it for a pickle or a bare .npy array
+        raise MotionFormatError(
+            f"{path}: not an npz (zip) archive (it starts with {magic!r}); write it with "
+            "np.savez"
+        )
     try:
         return np.load(path, allow_pickle=False)
     except Exception as err:  # zipfile/pickle errors of many kinds
         raise MotionFormatError(f"{path}: not a readable npz archive ({err})") from err
 
 
+def _npz_member(path: Path, data, key: str) -> np.ndarray:
+    """One array of an open npz, read without pickles; damage or pickles give a one-line error."""
+    try:
+        return np.asarray(data[key])
+    except BAD_FILE_ERRORS as err:
+        if "allow_pickle" in str(err):  # an object array: numpy needs pickle to load it
+            raise MotionFormatError(
+                f"{path}: {key} is stored as a pickled object array, which pgmt does not load; "
+                "re-save it as a plain numeric or string array (np.asarray(x, dtype=...))"
+            ) from err
+        raise MotionFormatError(
+            f"{path}: array {key!r} cannot be read ({type(err).__name__}: {err}); the file is "
+            "damaged or truncated, re-export it"
+        ) from err
+
+
+def _npz_array(path: Path, data, key: str, max_frames: int | None = None) -> np.ndarray:
+    """A numeric array of an open npz as float64 (first ``max_frames`` rows, when given)."""
+    arr = _npz_member(path, data, key)
+    if arr.dtype.kind not in "iuf":  # not bools, strings, bytes, complex, dates or records
+        raise MotionFormatError(
+            f"{path}: {key} holds {arr.dtype} values, not numbers; store it as a float array"
+        )
+    if arr.ndim == 0:
+        raise MotionFormatError(f"{path}: {key} is a single number; expected an array of frames")
+    return np.asarray(arr[slice(0, max_frames)], dtype=np.float64)
+
+
 def _npz_fps(path: Path, data) -> float | None:
-    if "fps" not in data.files and "mocap_frame_rate" not in data.files:
+    key = "fps" if "fps" in data.files else "mocap_frame_rate"
+    if key not in data.files:
         return None
-    raw = np.asarray(data["fps"] if "fps" in data.files else data["mocap_frame_rate"])
+    raw = _npz_member(path, data, key)
     if raw.size != 1:
         raise MotionFormatError(f"{path}: fps must be one number, got shape {raw.shape}")
-    try:
-        return float(raw.reshape(-1)[0])
-    except (TypeError, ValueError) as err:
-        raise MotionFormatError(f"{path}: fps {raw!r} is not a number") from err
+    if raw.dtype.kind not in "iuf":
+        raise MotionFormatError(f"{path}: fps {str(raw.reshape(-1)[0])!r} is not a number")
+    return float(raw.reshape(-1)[0])
 
 
 def _npz_names(path: Path, data, key: str) -> tuple[str, ...] | None:
     if key not in data.files:
         return None
-    try:
-        arr = np.asarray(data[key])
-    except ValueError as err:  # object arrays need pickle, which we do not load
-        raise MotionFormatError(
-            f"{path}: {key} is stored as a pickled object array; re-save it as a string array "
-            "(np.array(names, dtype=str))"
-        ) from err
+    arr = _npz_member(path, data, key)
     if arr.ndim != 1:
         raise MotionFormatError(f"{path}: {key} must be a 1-D array of strings, got {arr.shape}")
     return tuple(str(n) for n in arr)
@@ -319,11 +361,18 @@ def _npz_names(path: Path, data, key: str) -> tuple[str, ...] | None:
 def _check_fps(path: Path, fps: float | None) -> float:
     if fps is None:
         raise MotionFormatError(
-            f"{path}: no frame rate in the file; pass fps=... (e.g. `--fps 50`) for this clip"
+            f"{path}: no frame rate in the file; add an 'fps' array to it or pass "
+            "read_clip(..., fps=...) for this clip"
         )
     if not np.isfinite(fps) or fps <= 0:
         raise MotionFormatError(
             f"{path}: frame rate {fps!r} is not a positive number; pass fps=..."
+        )
+    lo, hi = FPS_RANGE_HZ
+    if not lo <= fps <= hi:
+        raise MotionFormatError(
+            f"{path}: frame rate {fps:g} Hz is outside {lo:g}..{hi:g} Hz (a wrong unit or a "
+            "corrupt value); fix the file's fps or pass fps=..."
         )
     return float(fps)
 

@@ -18,10 +18,10 @@ import numpy as np
 import torch
 
 from pgmt import rotations as rot
-from pgmt.motion.config import ContactConfig, MotionConfig, ValidationConfig
+from pgmt.motion.config import ContactConfig, MotionConfig, ValidationConfig, check_fps
 from pgmt.motion.formats import NUM_JOINTS, MotionFormatError, RawClip
 
-PROCESS_VERSION = "2"
+PROCESS_VERSION = "3"
 """Bump when processing changes, so cached clips are rebuilt."""
 
 TAGS = ("locomotion", "standing", "upper_body", "dynamic", "ground", "general")
@@ -196,9 +196,14 @@ def model_hash(model: mujoco.MjModel) -> str:
 def validate_and_repair(raw: RawClip, info: RobotInfo, cfg: ValidationConfig) -> RawClip:
     """Check a raw clip in place; repair what can be repaired (with a warning), raise otherwise.
 
-    Errors: fewer than 2 frames, NaN/Inf, zero or far-from-unit root quaternions, body positions
-    in the file that disagree with FK of its joints. Repairs: near-unit quaternions renormalised,
-    sign flips between frames made continuous, joints beyond the model's range clipped.
+    Errors: fewer than 2 frames, a frame rate outside `FPS_RANGE_HZ` or a clip longer than
+    ``max_duration_s``, NaN/Inf, zero or far-from-unit root quaternions, what no motion can be
+    (`check_physical`: roots under the ground or far away, teleports, a mixed-up or upside-down
+    root quaternion, joints in degrees or far beyond their ranges, feet above the pelvis), body
+    positions in the file that disagree with FK of its joints. Repairs: near-unit quaternions
+    renormalised, sign flips between frames made continuous, joints slightly beyond the model's
+    range clipped. A quaternion order mix-up is an error, never repaired: which order is right
+    is a guess from the pose, and the user should fix the exporter.
     """
     src = raw.source_path
     T = raw.num_frames
@@ -206,6 +211,7 @@ def validate_and_repair(raw: RawClip, info: RobotInfo, cfg: ValidationConfig) ->
         raise MotionFormatError(
             f"{src}: {T} frame(s); a clip needs at least 2 frames to define velocities"
         )
+    _check_timing(raw, cfg)
     # NaN / Inf
     for arr, what, cols in (
         (raw.root_pos_w, "root position", ("x", "y", "z")),
@@ -247,6 +253,7 @@ def validate_and_repair(raw: RawClip, info: RobotInfo, cfg: ValidationConfig) ->
             f"{flips[0]}-{flips[0] + 1}); made continuous"
         )
         raw.root_quat_w = rot.quat_make_continuous(torch.from_numpy(raw.root_quat_w)).numpy()
+    check_physical(raw, info, cfg)
     # Bodies the file carried must match FK through our model
     if raw.body_pos_w is not None:
         _check_file_bodies(raw, info, cfg)
@@ -266,7 +273,185 @@ def validate_and_repair(raw: RawClip, info: RobotInfo, cfg: ValidationConfig) ->
             f"{int(per_joint[worst])} frames; worst excess {excess:.3g} rad); clipped to the limits"
         )
     raw.joint_pos = np.clip(raw.joint_pos, lo, hi)
+    _check_feet_below_pelvis(raw, info, cfg)
     return raw
+
+
+def _check_timing(raw: RawClip, cfg: ValidationConfig) -> None:
+    """Refuse a source frame rate outside `FPS_RANGE_HZ` and clips beyond ``max_duration_s``
+    (both bound the frames that resampling builds)."""
+    try:
+        check_fps(raw.fps, "fps")
+    except ValueError as err:
+        raise MotionFormatError(f"{raw.source_path}: source frame rate {err}") from err
+    duration_s = (raw.num_frames - 1) / raw.fps
+    if duration_s > cfg.max_duration_s:
+        raise MotionFormatError(
+            f"{raw.source_path}: {raw.num_frames} frames at {raw.fps:g} Hz last "
+            f"{duration_s:.0f} s, more than max_duration_s={cfg.max_duration_s:g}; check the "
+            "frame rate, or split the clip (or raise motion.validation.max_duration_s)"
+        )
+
+
+def check_physical(raw: RawClip, info: RobotInfo, cfg: ValidationConfig) -> None:
+    """Refuse what no G1 motion can be (run on finite, unit root quaternions; raises
+    `MotionFormatError` naming the file, the first bad frame and the fix)."""
+    _check_root_position(raw, cfg)
+    _check_root_speed(raw, cfg)
+    _check_quat_order(raw, cfg)
+    _check_joint_units(raw, info, cfg)
+
+
+def _check_root_position(raw: RawClip, cfg: ValidationConfig) -> None:
+    """Roots beyond ``max_root_distance_m`` or below ``min_root_height_m`` are errors."""
+    src, pos = raw.source_path, raw.root_pos_w
+    far = np.abs(pos) > cfg.max_root_distance_m
+    if far.any():
+        frame, axis = map(int, np.argwhere(far)[0])
+        raise MotionFormatError(
+            f"{src}: frame {frame}: root {'xyz'[axis]} = {pos[frame, axis]:.4g} m is beyond "
+            f"±{cfg.max_root_distance_m:g} m ({int(far.any(axis=1).sum())} frames); the root "
+            "position is corrupt or not in metres: fix it in the source (world frame, metres)"
+        )
+    low = pos[:, 2] < cfg.min_root_height_m
+    if low.any():
+        frame = int(np.argmax(low))
+        raise MotionFormatError(
+            f"{src}: frame {frame}: pelvis height z = {pos[frame, 2]:.3g} m is below "
+            f"{cfg.min_root_height_m:g} m ({int(low.sum())} of {raw.num_frames} frames), under "
+            "the ground; check that z is up and in metres, and shift the clip so the feet stand "
+            "at z = 0"
+        )
+
+
+def _check_root_speed(raw: RawClip, cfg: ValidationConfig) -> None:
+    """A root faster than ``max_root_speed_mps`` between consecutive source frames is an error."""
+    step_m = np.linalg.norm(np.diff(raw.root_pos_w, axis=0), axis=1)
+    speed_mps = step_m * raw.fps
+    fast = speed_mps > cfg.max_root_speed_mps
+    if fast.any():
+        k = int(np.argmax(fast))
+        raise MotionFormatError(
+            f"{raw.source_path}: frames {k}-{k + 1}: the root jumps {step_m[k]:.3g} m "
+            f"({speed_mps[k]:.4g} m/s at {raw.fps:g} Hz, limit {cfg.max_root_speed_mps:g} m/s; "
+            f"{int(fast.sum())} such frame pairs), a teleport; cut the clip at the jump or fix "
+            "the root positions (or the frame rate)"
+        )
+
+
+def up_alignment(quat_w: np.ndarray) -> np.ndarray:
+    """Cosine ``[T]`` of the angle between the body z axis and world z (= body z · world z) of
+    unit quaternions ``[T, 4]`` (w x y z): 1 upright, < 0 upside down."""
+    x, y = quat_w[:, 1], quat_w[:, 2]
+    return 1.0 - 2.0 * (x * x + y * y)
+
+
+def _other_orders(source_format: str) -> list[tuple[list[int], str]]:
+    """Index lists that reread a root quaternion (w x y z as read) in the other component order,
+    with the fix to name when that order is the upright one."""
+    w_first = (
+        [1, 2, 3, 0],
+        "the root quaternion looks w-first; LAFAN1 CSV stores x y z w: write the four "
+        "quaternion columns (4-7) as x y z w",
+    )
+    w_last = (
+        [3, 0, 1, 2],
+        "the root quaternion looks x y z w (w last); npz files store w x y z: reorder it to "
+        "w x y z",
+    )
+    if source_format == "lafan_csv":
+        return [w_first]
+    if source_format.endswith("_npz"):
+        return [w_last]
+    generic = "the root quaternion's components look out of order; pgmt expects w x y z"
+    return [(w_first[0], generic), (w_last[0], generic)]
+
+
+def _tilt_deg(up: float) -> float:
+    """Pelvis tilt (deg) from world up of an up-alignment (see `up_alignment`)."""
+    return float(np.degrees(np.arccos(np.clip(up, -1.0, 1.0))))
+
+
+def _check_quat_order(raw: RawClip, cfg: ValidationConfig) -> None:
+    """Refuse a root quaternion read in the wrong component order, or upside down.
+
+    Wrong order: rereading the components in the other order (`_other_orders`) makes the
+    pelvis more upright on average by more than ``quat_order_margin``, to a mean up-alignment
+    of at least ``quat_order_min_up``. A misread quaternion tilts the pelvis by an angle that
+    follows the heading (upright when facing one way, upside down facing the other), so only
+    the clip's mean, not single frames, tells the orders apart. Upside down: in more than
+    ``max_upside_down_fraction`` of the frames.
+    """
+    src, T = raw.source_path, raw.num_frames
+    up = up_alignment(raw.root_quat_w)
+    best_up, fix = up, "check the root quaternion (LAFAN1 CSV stores x y z w, npz files w x y z)"
+    for order, hint in _other_orders(raw.source_format):
+        alt_up = up_alignment(raw.root_quat_w[:, order])
+        if alt_up.mean() > best_up.mean():
+            best_up, fix = alt_up, hint
+    if best_up.mean() - up.mean() > cfg.quat_order_margin and (
+        best_up.mean() >= cfg.quat_order_min_up
+    ):
+        k = int(np.argmax(best_up - up > cfg.quat_order_margin))
+        raise MotionFormatError(
+            f"{src}: frame {k}: the pelvis is tilted {_tilt_deg(up[k]):.0f} deg from upright "
+            f"({_tilt_deg(best_up[k]):.0f} deg with the quaternion components in the other "
+            f"order; mean up-alignment {up.mean():.2f} as read, {best_up.mean():.2f} "
+            f"reordered); {fix} (a clip that really is upside down: "
+            "motion.validation.quat_order_margin=2)"
+        )
+    down = up < 0.0
+    if down.mean() > cfg.max_upside_down_fraction:
+        raise MotionFormatError(
+            f"{src}: frame {int(np.argmax(down))}: the pelvis is upside down in "
+            f"{int(down.sum())} of {T} frames; {fix} (a clip that really is upside down, e.g. "
+            "a handstand, passes with motion.validation.max_upside_down_fraction=1 and "
+            "max_feet_above_pelvis_fraction=1)"
+        )
+
+
+def _check_joint_units(raw: RawClip, info: RobotInfo, cfg: ValidationConfig) -> None:
+    """Joints that look like degrees, or lie far beyond their ranges, are errors."""
+    src, q = raw.source_path, raw.joint_pos
+    over = np.abs(q) > cfg.degrees_threshold_rad  # [T, 29]
+    joints_over = np.flatnonzero(over.any(axis=0))
+    if joints_over.size >= cfg.degrees_min_joints:
+        frame = int(np.argmax(over.any(axis=1)))
+        j = int(joints_over[np.argmax(np.abs(q[:, joints_over]).max(axis=0))])
+        raise MotionFormatError(
+            f"{src}: frame {frame}: {joints_over.size} joints go beyond "
+            f"±{cfg.degrees_threshold_rad:.4g} rad (largest: {info.joint_names[j]} "
+            f"{np.abs(q[:, j]).max():.4g}); the joint angles look like degrees: convert them "
+            "to radians with np.deg2rad"
+        )
+    lo, hi = info.joint_range[:, 0], info.joint_range[:, 1]
+    excess_rad = np.maximum(lo - q, q - hi)  # [T, 29]; -inf for unlimited joints
+    far = excess_rad > cfg.joint_limit_error_rad
+    if far.any():
+        frame, j = map(int, np.argwhere(far)[0])
+        raise MotionFormatError(
+            f"{src}: frame {frame}: {info.joint_names[j]} = {q[frame, j]:.4g} rad is "
+            f"{excess_rad[frame, j]:.3g} rad beyond its range [{lo[j]:.3g}, {hi[j]:.3g}] "
+            f"({int(far.any(axis=1).sum())} frames); check the units (degrees? np.deg2rad) "
+            "and the joint order (pgmt.robot.JOINT_NAMES)"
+        )
+
+
+def _check_feet_below_pelvis(raw: RawClip, info: RobotInfo, cfg: ValidationConfig) -> None:
+    """Both feet above the pelvis (FK on up to 64 frames) in too many frames is an error."""
+    frames = np.unique(np.linspace(0, raw.num_frames - 1, min(64, raw.num_frames)).astype(int))
+    pos, _ = forward_kinematics(
+        info, raw.root_pos_w[frames], raw.root_quat_w[frames], raw.joint_pos[frames]
+    )
+    feet_z = pos[:, list(info.feet_ids), 2].min(axis=1)
+    above = feet_z > pos[:, 0, 2]  # body 0 = the pelvis (root)
+    if above.mean() > cfg.max_feet_above_pelvis_fraction:
+        raise MotionFormatError(
+            f"{raw.source_path}: frame {int(frames[np.argmax(above)])}: both feet are above the "
+            f"pelvis in {int(above.sum())} of {frames.size} checked frames; the root quaternion "
+            "order (LAFAN1 CSV x y z w, npz w x y z) or the joint order "
+            "(pgmt.robot.JOINT_NAMES) is wrong: fix the source"
+        )
 
 
 def _check_file_bodies(raw: RawClip, info: RobotInfo, cfg: ValidationConfig) -> None:
