@@ -3,7 +3,12 @@
 
 ``import`` converts every motion file of the given dataset specs (files, folders, globs, list
 files, ``builtin``) to the processed npz form, writes ``DIR/<source stem>.npz`` per clip and
-prints one row per clip. ``show`` plots a clip: a processed npz, any motion file, or
+prints one row per clip. Inputs with the same stem (``a/walk.csv b/walk.csv``) get distinct
+names in input order: ``walk``, ``walk-2``, ``walk-3``, ... (the clip's name too; the table's
+warnings say which file was renamed). A bad file does not stop the import: its row says
+``ERROR``, the failures are listed after the table and the exit status is 1. Bad options
+(``--fps``, ``--max-frames``, an unwritable ``--out`` or ``--cache-dir``) are refused before
+any work (exit status 2). ``show`` plots a clip: a processed npz, any motion file, or
 ``builtin:NAME``.
 """
 
@@ -11,11 +16,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
-from pgmt.motion.config import MotionConfig
-from pgmt.motion.formats import MotionFormatError, MotionWarning, resolve_dataset
+from pgmt.motion.config import MotionConfig, check_fps
+from pgmt.motion.formats import BAD_FILE_ERRORS, MotionFormatError, MotionWarning, resolve_dataset
 from pgmt.motion.process import ProcessedClip
 
 
@@ -41,6 +48,40 @@ def _describe(clip: ProcessedClip) -> list[str]:
     ]  # fmt: skip
 
 
+def _one_line(entry: str, err: BaseException) -> str:
+    """The reason a file failed, on one line (the file name not repeated; numpy's own errors
+    keep their type name)."""
+    text = " ".join(str(err).split())
+    if not isinstance(err, MotionFormatError):
+        text = f"{type(err).__name__}: {text}"
+    return text.removeprefix(f"{entry}: ")
+
+
+def _unique_name(name: str, taken: set[str]) -> str:
+    """``name``, or ``name-2``, ``name-3``, ... when already taken (case-insensitively: the
+    output folder may be on a case-insensitive file system); the result is added to ``taken``."""
+    out, n = name, 1
+    while out.lower() in taken:
+        n += 1
+        out = f"{name}-{n}"
+    taken.add(out.lower())
+    return out
+
+
+def _unwritable(path: Path, flag: str) -> str | None:
+    """Why ``path`` cannot be a folder to write into (created if missing), or None."""
+    if path.exists() and not path.is_dir():
+        return f"{flag} {path}: is a file, not a folder; choose a folder to write into"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as err:
+        reason = err.strerror or str(err)
+        return f"{flag} {path}: cannot write there ({reason}); choose a writable folder"
+    return None
+
+
 def cmd_import(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -49,28 +90,45 @@ def cmd_import(args: argparse.Namespace) -> int:
 
     cfg = _config(args)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     try:
         entries = resolve_dataset(list(args.paths))
     except MotionFormatError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    for folder, flag in ((out, "--out"), (cfg.resolved_cache_dir(), "--cache-dir")):
+        problem = _unwritable(folder, flag)
+        if problem:
+            print(f"error: {problem}", file=sys.stderr)
+            return 2
     rows: list[list[str]] = []
     details: list[str] = []
-    failed = 0
+    failures: list[str] = []
+    taken: set[str] = set()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", MotionWarning)  # collected per clip, shown in the table
         for entry in tqdm(entries, desc="importing", unit="file", file=sys.stderr):
             try:
                 clips = builtin_clips(cfg) if entry == "builtin" else [load_clip(entry, cfg)]
-            except MotionFormatError as err:
-                failed += 1
-                rows.append([Path(entry).stem, "-", "-", "-", "-", "-", f"ERROR: {err}"])
+            except BAD_FILE_ERRORS as err:  # a bad file: report it, go on with the others
+                reason = _one_line(entry, err)
+                failures.append(f"{entry}: {reason}")
+                rows.append([Path(entry).stem, "-", "-", "-", "-", "-", f"ERROR: {reason}"])
                 continue
             for clip in clips:
-                save_processed(out / f"{clip.name}.npz", clip)
+                name = _unique_name(clip.name, taken)
+                if name != clip.name:
+                    details.append(
+                        f"{name}: renamed from {clip.name} ({entry}): another input has that stem"
+                    )
+                    clip = replace(clip, name=name)
+                try:
+                    save_processed(out / f"{name}.npz", clip)
+                except OSError as err:  # e.g. the disk filled up: the other clips may still fit
+                    failures.append(f"{out / name}.npz: {_one_line(entry, err)}")
+                    rows.append([name, "-", "-", "-", "-", "-", "ERROR: not written"])
+                    continue
                 rows.append(_describe(clip))
-                details += [f"{clip.name}: {w}" for w in clip.warnings]
+                details += [f"{name}: {w}" for w in clip.warnings]
     print(_row(HEADER, WIDTHS))
     for r in rows:
         print(_row(r, WIDTHS))
@@ -78,11 +136,15 @@ def cmd_import(args: argparse.Namespace) -> int:
         print("\nwarnings:")
         for d in details:
             print(f"  {d}")
+    if failures:
+        print(f"\nfailed ({len(failures)}):")
+        for f in failures:
+            print(f"  {f}")
     print(
-        f"\n{len(rows) - failed} clip(s) written to {out}"
-        + (f", {failed} failed" if failed else "")
+        f"\n{len(rows) - len(failures)} clip(s) written to {out}"
+        + (f", {len(failures)} failed" if failures else "")
     )
-    return 1 if failed else 0
+    return 1 if failures else 0
 
 
 def _load_any(spec: str, cfg: MotionConfig) -> ProcessedClip:
@@ -107,14 +169,33 @@ def cmd_show(args: argparse.Namespace) -> int:
 
     try:
         clip = _load_any(args.clip, _config(args))
-    except MotionFormatError as err:
-        print(f"error: {err}", file=sys.stderr)
+    except BAD_FILE_ERRORS as err:
+        print(f"error: {args.clip}: {_one_line(args.clip, err)}", file=sys.stderr)
         return 2
     path = plot_clip(clip, args.out)
     print(_row(HEADER, WIDTHS))
     print(_row(_describe(clip), WIDTHS))
     print(f"plot written to {path}")
     return 0
+
+
+def _fps_arg(text: str) -> float:
+    """``--fps``: a finite frame rate within `FPS_RANGE_HZ` (argparse reports the error)."""
+    try:
+        return check_fps(text, "--fps")
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err).replace("--fps=", "", 1)) from err
+
+
+def _max_frames_arg(text: str) -> int:
+    """``--max-frames``: an integer of at least 2 (a clip needs two frames)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"{text!r}: use an integer >= 2 (a clip needs 2 frames)")
+    return value
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -131,13 +212,20 @@ def main(argv: list[str] | None = None) -> int:
             p.add_argument(
                 "paths", nargs="+", help="files, folders, globs, .txt lists or 'builtin'"
             )
-            p.add_argument("--out", required=True, help="output folder (DIR/<stem>.npz per clip)")
+            p.add_argument(
+                "--out",
+                required=True,
+                help="output folder: DIR/<stem>.npz per clip; a repeated stem gets -2, -3, ...",
+            )
         else:
             p.add_argument("clip", help="processed npz, motion file, or builtin:NAME")
             p.add_argument("--out", required=True, help="PNG file to write")
-        p.add_argument("--fps", type=float, default=50.0, help="output frame rate (Hz)")
+        p.add_argument("--fps", type=_fps_arg, default=50.0, help="output frame rate (Hz, 1..1000)")
         p.add_argument(
-            "--max-frames", type=int, default=None, help="import at most N source frames"
+            "--max-frames",
+            type=_max_frames_arg,
+            default=None,
+            help="import at most N (>= 2) source frames",
         )
         p.add_argument("--tag", default=None, help="behaviour tag for every imported clip")
         p.add_argument("--cache-dir", default=None, help="processing cache folder")
