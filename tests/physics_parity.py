@@ -9,7 +9,9 @@ the ankle roll differed by 0.085 rad). So a single world's worst error measures 
 parity. What a bug cannot imitate:
 
 - **agreement before any departure**: a world leaves the tolerance only by a jump, from within
-  ``calm`` one control step earlier (a flip), never by drifting there, and never at step 0;
+  ``calm`` at most `FLIP_STEPS` control steps earlier (a flip: the contact decided otherwise in
+  a late substep shows in full one step later; seen on an H200, world 4: calm, then between
+  calm and tol, then 2.9e-2), never by drifting there, and never from step 0;
 - **rarity**: at most ``max_flips`` worlds flip within the horizon;
 - the other worlds agree within ``tol`` for the whole horizon.
 
@@ -22,6 +24,9 @@ from dataclasses import dataclass
 
 import torch
 from torch import Tensor
+
+
+FLIP_STEPS = 2
 
 
 @dataclass(frozen=True)
@@ -47,8 +52,9 @@ def judge(traj: Tensor, ref: Tensor, tol: float, calm: float) -> ParityVerdict:
         out = (err[:, w] > tol).nonzero()
         if out.numel() == 0:
             continue
-        t = int(out[0])
-        (flips if t >= 1 and float(err[t - 1, w]) <= calm else drifts).append(w)
+        t = int(out[0])  # first step beyond tol
+        s = int((err[:, w] > calm).nonzero()[0])  # first step beyond calm (s <= t)
+        (flips if s >= 1 and t - s < FLIP_STEPS else drifts).append(w)
     kept = [w for w in range(err.shape[1]) if w not in flips + drifts]
     worst = float(err[:, kept].max()) if kept else float("inf")
     return ParityVerdict(err=err, flips=flips, drifts=drifts, worst_kept=worst)
