@@ -41,7 +41,7 @@ def test_a_clip_beyond_the_statistics_is_named_with_its_feature(caplog):
     assert wild.worst_feature.endswith("left_wrist_roll_joint") and wild.max_sigma > 10
     assert 0.2 < wild.frames_outside < 0.5  # only part of the swinging half
     with caplog.at_level(logging.WARNING, logger="pgmt.eval.coverage"):
-        warn_uncovered(list(cov.values()))
+        warn_uncovered(list(cov.values()), share_warn=0.01)
     assert [r.getMessage().split(":")[0] for r in caplog.records] == ["clip wild"]
 
 

@@ -130,3 +130,13 @@ def test_bad_inputs():
         episode_specs(0, 2, ("flat", "flat"), LEV, GROUPS)
     with pytest.raises(ValueError):
         episode_specs(0, 2, FAM, LEV, [])
+
+
+def test_start_frames_leave_the_horizon():
+    specs = episode_specs(0, 40, FAM, LEV, GROUPS)
+    frames = np.array([100] * 8)
+    starts = specs.start_frames(frames, horizon_frames=60)
+    assert starts.min() >= 0 and starts.max() <= 100 - 60 - 1
+    assert len(set(starts.tolist())) > 20  # still spread over the room left
+    with pytest.raises(ValueError, match="shorter than the 100-frame horizon"):
+        specs.start_frames(frames, horizon_frames=100)

@@ -104,3 +104,25 @@ def test_a_row_ends_with_evaluation_and_appears_in_the_rebuilt_table(tmp_path):
     assert f"{completion:.2f}" in row
     ours = next(line for line in table.splitlines() if "Ours" in line)
     assert "missing" in ours.lower() or "—" in ours  # not trained here: shown as missing
+
+
+def test_every_episode_reference_moves_for_the_whole_horizon(trained, tmp_path):
+    """Start frames leave the horizon's frames of clip (no held last frame); a clip too short
+    is left out and named; a protocol no clip can fill is refused before anything runs."""
+    spy: list = []
+    _evaluate(trained["seed0"], tmp_path / "a", spy=spy)
+    from pgmt.motion.library import MotionLibrary
+
+    lib = MotionLibrary.from_config(_compose(["train=smoke"]).motion)
+    need = round(0.5 / 0.02) + 1  # frames a 0.5-s episode reads at 50 Hz
+    for batch in spy:
+        clip, start = batch["clip_ids"].long(), batch["start_frames"].long()
+        assert bool((start + need <= lib.num_frames[clip] - 1).all())
+    result = json.loads((tmp_path / "a" / "eval_result.json").read_text())
+    assert result["protocol"]["held_frames"] is False
+    assert result["protocol"]["excluded_clips"] == []  # every built-in clip outlasts 0.5 s
+    cfg = _compose(["train=smoke", "task=eval", f"checkpoint={trained['seed0']}",
+                    "eval.horizon_s=30", f"cache_dir={tmp_path}/cache"])  # fmt: skip
+    with pytest.raises(ValueError, match=r"no clip of the motion set lasts the 30-s .*"
+                                         r"motion=lafan1.*eval.held_frames=true"):  # fmt: skip
+        run(cfg, tmp_path / "b")

@@ -13,6 +13,7 @@ import dataclasses
 import hashlib
 import json
 import logging
+import math
 import os
 from collections.abc import MutableMapping
 from pathlib import Path
@@ -301,6 +302,31 @@ def pretrain_checkpoint(cfg: RunConfig, motions) -> Path:
     return train_stage(cfg, "pretrain", cache, motions)
 
 
+def horizon_frames(horizon_s: float, control_dt: float, fps: float) -> int:
+    """Motion frames an episode of ``horizon_s`` reads (the last one included)."""
+    return math.ceil(round(horizon_s / control_dt) * control_dt * fps - 1e-6) + 1
+
+
+def eval_clips(cfg: RunConfig, motions, control_dt: float) -> np.ndarray:
+    """``[C]`` bool: the clips the protocol may use (long enough for a moving reference over
+    the whole horizon, unless ``eval.held_frames``); an error naming the fix if none is."""
+    num_frames = motions.num_frames.cpu().numpy()
+    if cfg.eval.held_frames:
+        return np.ones(len(num_frames), bool)
+    need = horizon_frames(cfg.eval.horizon_s, control_dt, motions.fps)
+    ok = num_frames >= need + 1
+    if not ok.any():
+        longest = int(num_frames.argmax())
+        raise ValueError(
+            f"no clip of the motion set lasts the {cfg.eval.horizon_s:g}-s evaluation horizon "
+            f"with a start to choose (longest: {motions.clip_names[longest]}, "
+            f"{(num_frames[longest] - 1) / motions.fps:.1f} s): evaluate on real motions "
+            "(motion=lafan1), shorten eval.horizon_s, or pass eval.held_frames=true (the last "
+            "frame is then held; results say so)"
+        )
+    return ok
+
+
 def load_eval_policy(state: dict[str, Any], env):
     """The deterministic, normalised actor of a training checkpoint, sized from the checkpoint."""
     from pgmt.models import build_policy
@@ -373,9 +399,15 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
         table = env.curriculum.max_level_table(motions.tag_names).cpu().numpy()  # [tags, F]
         fam_index = [list(FAMILIES).index(f) for f in ev.families]
         allowed = np.stack([table[motions.tag_ids.cpu().numpy(), f] >= 0 for f in fam_index])
+    long_enough = eval_clips(cfg, motions, env.dt)  # [C] bool
+    allowed = long_enough[None].repeat(len(ev.families), 0) if allowed is None else (
+        allowed & long_enough[None]
+    )  # fmt: skip
     specs = episode_specs(ev.protocol_seed, ev.episodes_per_cell, ev.families, ev.levels,
                           tags, allowed)  # fmt: skip
-    start_frames = specs.start_frames(motions.num_frames.cpu().numpy())
+    num_frames = motions.num_frames.cpu().numpy()
+    start_frames = specs.start_frames(num_frames, 0 if ev.held_frames else horizon_frames(
+        ev.horizon_s, env.dt, motions.fps))  # fmt: skip
     tile_cols = specs.tile_columns({f: env.terrain.family_columns(f) for f in ev.families})
     log.info("evaluating %s on %d matched episodes of %g s", checkpoint, len(specs), ev.horizon_s)
     metrics = run_protocol(env, policy, specs, start_frames, tile_cols, horizon_steps,
@@ -386,6 +418,10 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
         protocol_seed=ev.protocol_seed, episodes_per_cell=ev.episodes_per_cell,
         horizon_s=ev.horizon_s, horizon_steps=horizon_steps,
     )  # fmt: skip
+    result["protocol"]["held_frames"] = bool(ev.held_frames)
+    result["protocol"]["excluded_clips"] = [
+        n for n, ok in zip(motions.clip_names, long_enough.tolist(), strict=True) if not ok
+    ]
     result["motion_set"] = motion_set_record(cfg, motions)
     result["reference_coverage"] = {"sigma": SIGMA_WARN, "clips": [c.as_dict() for c in coverage]}
     path = write_result(result, run_dir / ev.result_name)
@@ -423,6 +459,10 @@ def _run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
     if cfg.task == "eval" and not main_rank:  # rank 0 evaluates alone
         return {}
     motions = load_motions(cfg)
+    if cfg.task == "eval" or cfg.evaluate:  # before any training: the protocol must be possible
+        from pgmt.robot import load_g1_model
+
+        eval_clips(cfg, motions, float(load_g1_model().opt.timestep) * cfg.env.decimation)
     summary: dict[str, Any] = {"run_dir": str(run_dir)}
     if cfg.task == "eval":
         summary["result"] = str(evaluate_checkpoint(cfg, Path(cfg.checkpoint), run_dir, motions))

@@ -28,6 +28,11 @@ class EvalConfig:
     """Foot contact-force norm (N) above which the robot's foot counts as in contact."""
     result_name: str = "eval_result.json"
     """File name of the result JSON written into the run folder."""
+    held_frames: bool = False
+    """False: every episode's reference moves for the whole horizon: start frames leave at
+    least ``horizon_s`` of clip, and clips shorter than that are left out (an error if none is
+    long enough). True: any clip and start frame, the last frame held to the horizon (how the
+    short built-in clips can be evaluated; results say so in ``protocol.held_frames``)."""
 
     def __post_init__(self) -> None:
         if self.episodes_per_cell < 1:

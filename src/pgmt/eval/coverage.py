@@ -4,7 +4,8 @@ A policy sees the reference joint positions and velocities through its normalise
 whose values lie many sigmas outside what training showed (a wrist the training motions never
 turned, a knee bent further than any of them) is a clip the policy has not learned, whatever
 the evaluation then says. Evaluation reports, per clip, the share of frames with any reference
-joint feature beyond ``sigma_warn`` of the statistics, and warns for each such clip.
+joint feature beyond ``sigma_warn`` of the statistics, and warns for each clip where that share
+is above ``share_warn``.
 """
 
 from __future__ import annotations
@@ -22,6 +23,10 @@ REFERENCE_KEY = ("obs", "reference")
 SIGMA_WARN = 6.0
 """Reference values beyond this many sigmas of the checkpoint's statistics (before the
 normaliser's clip) count as outside them."""
+SHARE_WARN = 0.01
+"""A clip with more than this share of its frames outside the statistics is warned about
+(real joint velocities are heavy-tailed: 0.6% of frames of the LAFAN1 clips a stage-1 policy
+trained on lie beyond 6 sigma of its statistics, and up to 24% of the rare dance ones)."""
 
 
 @dataclass(frozen=True)
@@ -65,13 +70,15 @@ def reference_coverage(
     return out
 
 
-def warn_uncovered(coverage: list[ClipCoverage], sigma_warn: float = SIGMA_WARN) -> None:
-    """One warning per clip with frames outside the statistics."""
+def warn_uncovered(
+    coverage: list[ClipCoverage], sigma_warn: float = SIGMA_WARN, share_warn: float = SHARE_WARN
+) -> None:
+    """One warning per clip with more than ``share_warn`` of its frames outside the statistics."""
     for c in coverage:
-        if c.frames_outside > 0:
+        if c.frames_outside > share_warn:
             log.warning(
                 "clip %s: %.1f%% of its frames put a reference joint value beyond %g sigma of "
-                "the checkpoint's statistics (worst %s at %.1f sigma): the policy never trained "
-                "on motion like it", c.clip, 100 * c.frames_outside, sigma_warn,
-                c.worst_feature, c.max_sigma,
+                "the checkpoint's observation statistics (worst %s at %.1f sigma): motion the "
+                "policy rarely or never saw in training", c.clip, 100 * c.frames_outside,
+                sigma_warn, c.worst_feature, c.max_sigma,
             )  # fmt: skip

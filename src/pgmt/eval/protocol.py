@@ -121,9 +121,18 @@ class EpisodeSpecs:
             out[rows] = cols[pick(self.tile_u[rows], cols.size)]
         return out
 
-    def start_frames(self, num_frames: np.ndarray) -> np.ndarray:
-        """``[E]`` start frames given ``num_frames [num_clips]`` of the motion library."""
-        return pick(self.start_fraction, np.asarray(num_frames, dtype=np.int64)[self.clip_id])
+    def start_frames(self, num_frames: np.ndarray, horizon_frames: int = 0) -> np.ndarray:
+        """``[E]`` start frames given ``num_frames [num_clips]`` of the motion library, each
+        leaving at least ``horizon_frames`` frames after it (0: any frame of the clip)."""
+        frames = np.asarray(num_frames, dtype=np.int64)[self.clip_id]
+        room = frames - int(horizon_frames)
+        if np.any(room < 1):
+            short = sorted(set(self.clip_id[room < 1].tolist()))
+            raise ValueError(
+                f"clips {short[:5]} are shorter than the {horizon_frames}-frame horizon; leave "
+                "them out of the protocol (clip_allowed) or hold their last frame"
+            )
+        return pick(self.start_fraction, room)
 
 
 def episode_specs(

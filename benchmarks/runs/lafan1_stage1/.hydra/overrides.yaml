@@ -1,0 +1,9 @@
+- device=cuda
+- stage=pretrain
+- trainer.wandb=false
+- trainer.progress_bar=false
+- trainer.save_every=25
+- trainer.time_budget_s=150
+- motion=lafan1
+- cache_dir=.gpudata/cache
+- matmul_precision=high
