@@ -16,6 +16,7 @@ import logging
 import math
 import os
 from collections.abc import MutableMapping
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +27,7 @@ from hydra.core.config_store import ConfigStore
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from pgmt.config import to_mapping
+from pgmt.config import ConfigError, to_mapping
 from pgmt.rl.distributed import distributed_session, get_dist_info
 from pgmt.runconfig import RunConfig, default_mapping, parse, parse_saved, pretrain_key
 
@@ -207,25 +208,84 @@ def train_stage(
 ) -> Path:
     """Train ``stage`` in ``run_dir`` (resuming a checkpoint there); returns the final checkpoint.
 
-    ``init_checkpoint``: the stage-1 checkpoint a stage-2 run starts from.
+    ``init_checkpoint``: the stage-1 checkpoint a stage-2 run starts from. The folder is
+    locked for this process (rank 0) while it trains: a second run on it stops at once.
     """
+    from pgmt.rl.rundir import RunLock
+
+    lock = RunLock(run_dir, f"training {stage}") if get_dist_info().is_main else nullcontext()
+    with lock:
+        return _train_stage(cfg, stage, run_dir, motions, init_checkpoint)
+
+
+def resume_candidates(cfg: RunConfig, stage: str, run_dir: Path) -> list[Path]:
+    """Checkpoints to resume from, newest first: the run folder's own, else ``checkpoint``."""
+    from pgmt.rl.trainer import CHECKPOINT_DIR
+
+    own = sorted((run_dir / CHECKPOINT_DIR).glob("iter_*.pt"), reverse=True)
+    if own:
+        return own
+    return [Path(cfg.checkpoint)] if cfg.checkpoint and stage == cfg.stage else []
+
+
+def resume_changes(
+    cfg: RunConfig, resolved: dict[str, Any], run_dir: Path, motions, candidates: list[Path]
+) -> list[tuple]:
+    """What shapes learning and differs between the run's first config (its ``config.yaml``,
+    else the checkpoint's) and this one, motion content included; refused unless
+    ``+resume_with_changes=true``. Keys the first config lacks (newer than it) take today's
+    defaults."""
+    from pgmt.rl.checkpoint import load_checkpoint
+    from pgmt.rl.rundir import read_config
+    from pgmt.runconfig import learning_changes
+
+    first = read_config(run_dir)
+    if first is None:
+        first = load_checkpoint(candidates[0]).get("config") or {}
+    first = to_mapping(parse_saved({k: v for k, v in first.items() if k != "hydra"}))
+    for section in (first, first["env"], first["trainer"]):
+        section["stage"] = resolved["stage"]
+    changes = learning_changes(first, resolved)
+    saved_set = run_dir / "motion_set.json"
+    if saved_set.is_file():
+        was = json.loads(saved_set.read_text()).get("id")
+        if was != motions.set_id:
+            changes.append(("motion set id", was, motions.set_id))
+    if changes and not cfg.resume_with_changes:
+        listed = "; ".join(f"{k}: {a!r} -> {b!r}" for k, a, b in changes[:12])
+        more = f" (and {len(changes) - 12} more)" if len(changes) > 12 else ""
+        raise ConfigError(
+            f"{run_dir} holds a run trained with another config, and these changes shape what "
+            f"it learns: {listed}{more}. Resume with the run's own settings, start a new run "
+            "folder, or pass +resume_with_changes=true to continue with them (recorded as a "
+            "new segment of the run)"
+        )
+    return changes
+
+
+def _train_stage(
+    cfg: RunConfig, stage: str, run_dir: Path, motions, init_checkpoint: Path | None
+) -> Path:
     from pgmt.models import inject_perception
-    from pgmt.rl.rundir import write_run_info
-    from pgmt.rl.trainer import Trainer, latest_checkpoint
+    from pgmt.rl.checkpoint import CorruptCheckpointError
+    from pgmt.rl.rundir import record_resume, write_run_info
+    from pgmt.rl.trainer import CHECKPOINT_DIR, Trainer, latest_checkpoint
 
     done = stage_done(run_dir)
     if done is not None:
         log.info("%s: already trained in %s (%s)", stage, run_dir, done["reason"])
         return Path(done["checkpoint"])
     dist_info = get_dist_info()
+    resolved = to_mapping(cfg)
+    for section in (resolved, resolved["env"], resolved["trainer"]):  # as built, not the defaults
+        section["stage"] = stage
+    candidates = resume_candidates(cfg, stage, run_dir)
+    changes = resume_changes(cfg, resolved, run_dir, motions, candidates) if candidates else []
     seed = cfg.seed + dist_info.rank
     torch.manual_seed(seed)
     env = build_env(cfg, stage, motions, seed)
     policy = build_policy_for(cfg, env, stage)
-    resolved = to_mapping(cfg)
-    for section in (resolved, resolved["env"], resolved["trainer"]):  # as built, not the defaults
-        section["stage"] = stage
-    if dist_info.is_main:
+    if dist_info.is_main and not candidates:  # a new run: it describes itself once
         write_run_info(run_dir, resolved, cfg.seed, dist_info.world_size)
         (run_dir / "motion_set.json").write_text(
             json.dumps(motion_set_record(cfg, motions), indent=2) + "\n"
@@ -240,13 +300,25 @@ def train_stage(
     )  # fmt: skip
     trainer = Trainer(env, policy.actor, policy.critic, cfg.ppo, trainer_cfg, run_dir, resolved,
                       model=policy, critic_head=policy.critic_head_module)  # fmt: skip
-    resume_from = latest_checkpoint(run_dir)
-    if cfg.checkpoint and stage == cfg.stage and resume_from is None:
-        resume_from = Path(cfg.checkpoint)
-    if resume_from is not None:
-        log.info("%s: resuming %s", stage, resume_from)
-        trainer.resume(resume_from)
-    elif init_checkpoint is not None:
+    resumed = False
+    for path in candidates:
+        try:
+            trainer.resume(path)
+        except CorruptCheckpointError as err:
+            if path.parent != run_dir / CHECKPOINT_DIR or path == candidates[-1]:
+                raise
+            # a copy cut short: keep it aside (nothing is deleted) and take the one before
+            aside = path.with_name(path.name + ".corrupt")
+            if dist_info.is_main:
+                path.rename(aside)
+            log.warning("%s: %s; set aside as %s, resuming the one before", stage, err, aside)
+            continue
+        log.info("%s: resuming %s", stage, path)
+        resumed = True
+        break
+    if resumed and dist_info.is_main:
+        record_resume(run_dir, trainer.iteration, resolved, changes)
+    if not resumed and init_checkpoint is not None:
         log.info("%s: starting from stage-1 checkpoint %s", stage, init_checkpoint)
 
         def load_stage1(model, state):
@@ -373,6 +445,13 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
     if "config" not in state or "stage" not in state:
         raise ValueError(f"{checkpoint} is not a pgmt training checkpoint (no stage/config)")
     trained = parse_saved(state["config"])
+    if cfg.row and trained.row != cfg.row:
+        raise ConfigError(
+            f"{checkpoint} was trained as row {trained.row!r}, not {cfg.row!r}: its result "
+            f"would stand in the paper's table as {cfg.row!r}. Evaluate it under its own row "
+            f"({'+ablation=' + trained.row if trained.row else 'no +ablation'}), or without "
+            "+ablation for a result outside the table"
+        )
     # the protocol's env: the trained observation layout, the protocol's terrain and seeds,
     # specs instead of samplers, no recovery starts, and a time-out beyond the horizon
     env_cfg = dataclasses.replace(
@@ -413,7 +492,8 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
     metrics = run_protocol(env, policy, specs, start_frames, tile_cols, horizon_steps,
                            ev.contact_force_threshold_n)  # fmt: skip
     result = build_result(
-        row=cfg.row or "adhoc", checkpoint=str(checkpoint), config=to_mapping(trained),
+        row=cfg.row or trained.row or "adhoc", checkpoint=str(checkpoint),
+        config=to_mapping(trained),
         specs=specs, metrics=metrics, clip_names=motions.clip_names,
         protocol_seed=ev.protocol_seed, episodes_per_cell=ev.episodes_per_cell,
         horizon_s=ev.horizon_s, horizon_steps=horizon_steps,
@@ -465,7 +545,7 @@ def _run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
         eval_clips(cfg, motions, float(load_g1_model().opt.timestep) * cfg.env.decimation)
     summary: dict[str, Any] = {"run_dir": str(run_dir)}
     if cfg.task == "eval":
-        summary["result"] = str(evaluate_checkpoint(cfg, Path(cfg.checkpoint), run_dir, motions))
+        summary["result"] = str(_evaluate_locked(cfg, Path(cfg.checkpoint), run_dir, motions))
         return summary
     if cfg.stage == "pretrain":
         final = train_stage(cfg, "pretrain", run_dir, motions)
@@ -477,8 +557,15 @@ def _run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
         return {}
     summary["checkpoint"] = str(final)
     if cfg.evaluate:
-        summary["result"] = str(evaluate_checkpoint(cfg, final, run_dir, motions))
+        summary["result"] = str(_evaluate_locked(cfg, final, run_dir, motions))
     return summary
+
+
+def _evaluate_locked(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions) -> Path:
+    from pgmt.rl.rundir import RunLock
+
+    with RunLock(run_dir, "evaluation"):
+        return evaluate_checkpoint(cfg, checkpoint, run_dir, motions)
 
 
 # ---------------------------------------------------------------------------- Hydra

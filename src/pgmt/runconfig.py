@@ -76,6 +76,10 @@ class RunConfig:
     """``task=eval``: the policy to evaluate. ``task=train``: resume this checkpoint."""
     pretrain_checkpoint: str | None = None
     """Stage-1 checkpoint for ``stage=inject``; None: reuse (or train) the cached one."""
+    resume_with_changes: bool = False
+    """Resume a run whose config differs from its first in keys that shape what it learns
+    (given on the command line as ``+resume_with_changes=true``; the new config is recorded
+    as a segment of the run, the first never rewritten)."""
     cache_dir: str = "runs/cache"
     """Where stage-1 runs are kept for reuse, keyed by the config that shapes them."""
     results_dir: str = "ablations/results"
@@ -114,9 +118,16 @@ class RunConfig:
             raise ConfigError(f"num_envs={self.num_envs}; use at least 1")
 
 
+COMMAND_LINE_ONLY = ("resume_with_changes",)
+"""Fields that are not part of the composed defaults: the command line adds them with ``+``."""
+
+
 def default_mapping() -> dict[str, Any]:
     """The defaults as the plain mapping Hydra composes over."""
-    return to_mapping(RunConfig())
+    out = to_mapping(RunConfig())
+    for key in COMMAND_LINE_ONLY:
+        out.pop(key)
+    return out
 
 
 def parse(mapping: Mapping[str, Any]) -> RunConfig:
@@ -149,34 +160,67 @@ def parse_saved(mapping: Mapping[str, Any]) -> RunConfig:
     return parse(data)
 
 
-# keys that change how a stage-1 run is executed, logged or checkpointed, not what it learns
-_UNSHAPING_ENV_KEYS = ("stage", "cuda_graphs", "compile")
-# micro_batches: the same update to float rounding; warm_start_lr: stage 1 starts fresh
-_UNSHAPING_PPO_KEYS = ("micro_batches", "warm_start_lr")
-_UNSHAPING_TRAINER_KEYS = ("stage", "time_budget_s", "save_every", "plot_every", "progress_bar",
-                           "wandb", "wandb_project", "compile_model")  # fmt: skip
+EXECUTION_KEYS: tuple[str, ...] = (
+    # what to do and where: the task, the files around the run, budgets and caps
+    "task", "row", "evaluate", "checkpoint", "pretrain_checkpoint", "cache_dir", "results_dir",
+    "cpu_budget_minutes", "iteration_cap", "iterations", "eval", "resume_with_changes",
+    # the machine: which device and backend compute the same physics and network
+    "device", "backend", "cuda_alloc_conf", "sim.backend", "sim.device", "sim.nthread",
+    "sim.use_cuda_graph", "env.backend", "env.device",
+    # where the clips are read from (their content is the motion set's id, compared apart)
+    "motion.dataset", "motion.cache_dir",
+    # copies of a top-level value or of the stage being trained
+    "sim.num_worlds", "sim.decimation", "env.num_envs", "env.seed", "env.stage",
+    "trainer.seed", "trainer.stage", "trainer.max_iterations",
+    # the same computation to float rounding: CUDA graphs, compilation, micro-batches
+    "env.cuda_graphs", "env.compile", "trainer.compile_model", "ppo.micro_batches",
+    # logging, checkpoint cadence, one call's budget
+    "trainer.time_budget_s", "trainer.save_every", "trainer.plot_every", "trainer.progress_bar",
+    "trainer.wandb", "trainer.wandb_project",
+    # read once when a stage starts from another stage's checkpoint, never on a resume
+    "ppo.warm_start_lr",
+)  # fmt: skip
+"""Dotted config keys (or their parents) that change how a run is executed, logged or
+checkpointed, not what it learns: a resume may change them freely, and two rows whose stage 1
+differs only in them share it."""
+
+
+def _is_execution_key(dotted: str) -> bool:
+    return any(dotted == k or dotted.startswith(k + ".") for k in EXECUTION_KEYS)
+
+
+def _flatten(mapping: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in mapping.items():
+        dotted = f"{prefix}{key}"
+        if isinstance(value, Mapping) and value:
+            out.update(_flatten(value, dotted + "."))
+        else:
+            out[dotted] = value
+    return out
+
+
+def learning_changes(saved: Mapping[str, Any], current: Mapping[str, Any]) -> list[tuple]:
+    """``(dotted key, saved value, current value)`` of every key that shapes what a run
+    learns (not in `EXECUTION_KEYS`) and differs between two resolved configs."""
+    a, b = _flatten(saved), _flatten(current)
+    keys = sorted(k for k in set(a) | set(b) if not _is_execution_key(k))
+    norm = lambda v: json.dumps(v, sort_keys=True, default=str)  # noqa: E731 (tuple == list)
+    return [(k, a.get(k), b.get(k)) for k in keys if norm(a.get(k)) != norm(b.get(k))]
 
 
 def pretrain_key(cfg: RunConfig) -> str:
     """Identity of the stage-1 run a config asks for: everything that shapes stage 1.
 
     Two rows whose stage 1 would train identically (e.g. ``ours`` and ``cnn``) share it;
-    logging, checkpoint cadence, call budgets, CUDA-graph replay, compilation (env step,
-    model) and micro-batching do not count.
+    `EXECUTION_KEYS` (logging, checkpoint cadence, call budgets, CUDA-graph replay,
+    compilation, micro-batching, ...) and the stage-2 terrain encoder do not count.
     """
-    shaping = {
-        "seed": cfg.seed,
-        "num_envs": cfg.num_envs,
-        "matmul_precision": cfg.matmul_precision,
-        "iterations": cfg.stage_iterations("pretrain"),
-        "motion": to_mapping(cfg.motion),
-        "sampler": to_mapping(cfg.sampler),
-        "env": {k: v for k, v in to_mapping(cfg.env).items() if k not in _UNSHAPING_ENV_KEYS},
-        "model": {k: v for k, v in to_mapping(cfg.model).items() if k not in ("terrain",)},
-        "ppo": {k: v for k, v in to_mapping(cfg.ppo).items() if k not in _UNSHAPING_PPO_KEYS},
-        "trainer": {
-            k: v for k, v in to_mapping(cfg.trainer).items() if k not in _UNSHAPING_TRAINER_KEYS
-        },
-    }
+    stage1 = ("seed", "num_envs", "matmul_precision", "motion", "sampler", "env", "model",
+              "ppo", "trainer")  # fmt: skip
+    full = to_mapping(cfg)
+    shaping = {k: v for k, v in _flatten({k: full[k] for k in stage1}).items()
+               if not _is_execution_key(k) and not k.startswith("model.terrain.")}  # fmt: skip
+    shaping["iterations"] = cfg.stage_iterations("pretrain")
     blob = json.dumps(shaping, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:12]

@@ -1,7 +1,12 @@
 """Per-iteration metrics: ``metrics.jsonl`` in the run folder, wandb, and a learning-curve PNG.
 
-wandb runs offline by default (no account needed); set ``WANDB_MODE=online`` (or ``disabled``)
-to change that. Metric names are the fixed ones of docs/interfaces.md ("Training diagnostics").
+wandb runs offline by default (no account needed, nothing sent anywhere); set
+``WANDB_MODE=online`` (or ``disabled``) to change that. wandb cannot resume an offline run, so
+each invocation of a run (a chunk between resumes) is one wandb run, named
+``<run folder>@<first iteration>``, in a group named after the run folder that every chunk
+shares (kept in the checkpoint); ``wandb sync`` uploads them, and the group shows them as one
+curve. Online, a resume continues the same wandb run. Metric names are the fixed ones of
+docs/interfaces.md ("Training diagnostics").
 """
 
 from __future__ import annotations
@@ -9,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import secrets
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
@@ -59,7 +65,8 @@ class MetricsLogger:
         use_wandb: also log to wandb (``wandb.init(dir=run_dir, mode=$WANDB_MODE or offline)``).
         project: wandb project.
         config: resolved run config for wandb.
-        wandb_id: id of the wandb run to continue (a resumed run keeps its curve).
+        wandb_id: id of the wandb run to continue online (a resumed run keeps its curve).
+        wandb_group: the group every chunk of this run logs into (None: a new one).
         resume_iteration: drop records after this iteration (a resumed run rewrites them).
     """
 
@@ -70,6 +77,7 @@ class MetricsLogger:
         project: str = "pgmt",
         config: Mapping[str, Any] | None = None,
         wandb_id: str | None = None,
+        wandb_group: str | None = None,
         resume_iteration: int | None = None,
     ) -> None:
         self.run_dir = Path(run_dir)
@@ -90,16 +98,20 @@ class MetricsLogger:
             except ImportError:
                 warnings.warn("wandb is not installed: logging to metrics.jsonl only", stacklevel=2)
                 use_wandb = False
+        self.wandb_group = wandb_group or f"{self.run_dir.name}-{secrets.token_hex(4)}"
         if use_wandb:
             mode = os.environ.get("WANDB_MODE", "offline")
+            first = (resume_iteration or 0) + 1
+            continue_online = mode == "online" and wandb_id is not None
             self._wandb = wandb.init(
                 project=project,
                 dir=str(self.run_dir),
                 mode=mode,
                 config=dict(config or {}),
-                name=self.run_dir.name,
-                id=wandb_id,
-                resume="allow" if wandb_id else None,
+                group=self.wandb_group,
+                name=self.run_dir.name if continue_online else f"{self.run_dir.name}@{first}",
+                id=wandb_id if continue_online else None,
+                resume="allow" if continue_online else None,
             )
 
     @property

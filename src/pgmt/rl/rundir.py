@@ -1,10 +1,22 @@
-"""A run folder that describes itself: resolved config, git state, seeds."""
+"""A run folder that describes itself (resolved config, git state, seeds, each resume) and
+that one process at a time owns (`RunLock`).
+
+The first start writes ``config.yaml``, ``git.json``, ``git.diff`` and ``seeds.json``; they
+are never rewritten. Each resume appends a line to ``resumes.jsonl`` (iteration, time, code,
+config changes), and a resume that changes the config also writes the whole new config as
+``config.resume-iter_NNNNNNN.yaml``.
+"""
 
 from __future__ import annotations
 
+import datetime as _dt
+import fcntl
 import json
+import os
+import socket
 import subprocess
-from collections.abc import Mapping
+import sys
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -14,6 +26,50 @@ CONFIG_FILE = "config.yaml"
 GIT_FILE = "git.json"
 GIT_DIFF_FILE = "git.diff"
 SEEDS_FILE = "seeds.json"
+RESUMES_FILE = "resumes.jsonl"
+LOCK_FILE = ".run.lock"
+
+
+class RunFolderBusy(RuntimeError):
+    """Another process owns the run folder."""
+
+
+class RunLock:
+    """An exclusive lock on a folder for this process (``fcntl.flock`` on ``.run.lock``, so a
+    crashed owner releases it). The file names the owner: pid, host, start time, command."""
+
+    def __init__(self, folder: str | Path, purpose: str = "run") -> None:
+        self.folder = Path(folder)
+        self.purpose = purpose
+        self._fd: int | None = None
+
+    def __enter__(self) -> RunLock:
+        self.folder.mkdir(parents=True, exist_ok=True)
+        path = self.folder / LOCK_FILE
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            owner = os.read(fd, 4096).decode(errors="replace").strip() or "an unknown process"
+            os.close(fd)
+            raise RunFolderBusy(
+                f"{self.folder} is in use by {owner}; wait for that run to end, or give this one "
+                "another folder (hydra.run.dir=..., or cache_dir=... for a shared stage 1)"
+            ) from None
+        owner = (f"pid {os.getpid()} on {socket.gethostname()} since "
+                 f"{_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')} "
+                 f"({self.purpose}: {' '.join(sys.argv)[:300]})")  # fmt: skip
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, owner.encode(), 0)
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._fd is not None:
+            os.ftruncate(self._fd, 0)
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
 
 
 def _git(args: list[str], cwd: Path) -> tuple[str | None, str | None]:
@@ -76,8 +132,7 @@ def write_run_info(
     """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    with open(run_dir / CONFIG_FILE, "w") as f:
-        yaml.safe_dump(_plain(config), f, sort_keys=False)
+    write_config(run_dir / CONFIG_FILE, config)
     info, diff = git_info(repo_dir, exclude=run_dir)  # the run's own files left out
     (run_dir / GIT_FILE).write_text(json.dumps(info, indent=2) + "\n")
     (run_dir / GIT_DIFF_FILE).write_text(diff)
@@ -88,6 +143,42 @@ def write_run_info(
     }
     (run_dir / SEEDS_FILE).write_text(json.dumps(seeds, indent=2) + "\n")
     return run_dir
+
+
+def write_config(path: Path, config: Mapping[str, Any]) -> None:
+    with open(path, "w") as f:
+        yaml.safe_dump(_plain(config), f, sort_keys=False)
+
+
+def read_config(run_dir: str | Path) -> dict[str, Any] | None:
+    """The run's first ``config.yaml`` (None where the folder has none)."""
+    path = Path(run_dir) / CONFIG_FILE
+    return yaml.safe_load(path.read_text()) if path.is_file() else None
+
+
+def record_resume(
+    run_dir: str | Path,
+    iteration: int,
+    config: Mapping[str, Any],
+    changes: Sequence[tuple[str, Any, Any]],
+    repo_dir: str | Path | None = None,
+) -> None:
+    """Append this resume to ``resumes.jsonl``; with ``changes`` (dotted key, first value, new
+    value) also write the new config beside the first one."""
+    run_dir = Path(run_dir)
+    info, _ = git_info(repo_dir, exclude=run_dir)
+    line = {
+        "iteration": int(iteration),
+        "utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "commit": info["commit"], "dirty": info["dirty"],
+        "changes": [{"key": k, "was": _plain(a), "now": _plain(b)} for k, a, b in changes],
+    }  # fmt: skip
+    if changes:
+        name = f"config.resume-iter_{int(iteration):07d}.yaml"
+        write_config(run_dir / name, config)
+        line["config"] = name
+    with open(run_dir / RESUMES_FILE, "a") as f:
+        f.write(json.dumps(line) + "\n")
 
 
 def _plain(value: Any) -> Any:

@@ -199,6 +199,7 @@ class Trainer:
         self._resumed = False
         self._mark_resume = False  # tag the first record after a resume (``run/resumed``)
         self._wandb_id: str | None = None
+        self._wandb_group: str | None = None
         self._stop_requested = False
         self.logger: MetricsLogger | None = None
 
@@ -286,7 +287,9 @@ class Trainer:
             "ranks": ranks,
             "config": self.config,
             "wandb_id": self.logger.wandb_id if self.logger is not None else self._wandb_id,
-        }
+            "wandb_group": self.logger.wandb_group if self.logger is not None
+            else self._wandb_group,
+        }  # fmt: skip
 
     def save(self, path: str | Path | None = None) -> Path | None:
         """Write a checkpoint (rank 0; collective). Returns the path on rank 0."""
@@ -308,6 +311,7 @@ class Trainer:
         self.env_steps = int(state["env_steps"])
         self.wall_s = float(state["wall_s"])
         self._wandb_id = state.get("wandb_id")
+        self._wandb_group = state.get("wandb_group") or self._wandb_id  # older checkpoints
         ranks = state["ranks"]
         rank_state = ranks[self.dist.rank % len(ranks)]
         if rank_state["env"] is not None:
@@ -500,6 +504,7 @@ class Trainer:
                 project=self.cfg.wandb_project,
                 config=self.config,
                 wandb_id=self._wandb_id,
+                wandb_group=self._wandb_group,
                 resume_iteration=self.iteration if self._resumed else None,
             )
         previous = self._install_signal_handlers()
@@ -547,6 +552,7 @@ class Trainer:
                 signal.signal(sig, old)
             if self.logger is not None:
                 self._wandb_id = self.logger.wandb_id
+                self._wandb_group = self.logger.wandb_group
                 self.logger.close()
                 self.logger = None
         return reason
