@@ -107,3 +107,34 @@ def test_inject_steps_with_curriculum(world):
     assert "episode/return/terrain" in stats
     sd = env.state_dict()
     assert "curriculum" in sd
+
+
+@pytest.mark.parametrize("sync_free", [False, True], ids=["indices", "masks"])
+def test_the_curriculum_promotes_on_the_horizon_only(world, sync_free):
+    """A clip that ends before the horizon is neutral for the terrain level; reaching the
+    horizon promotes; a failure demotes. (Truncation at a clip's end used to promote, and the
+    short built-in clips saturated the levels within ~50 iterations.)"""
+    from pgmt.envs.config import TerminationConfig
+
+    terrain, lib = world
+    clip_frames = int(lib.num_frames[0])  # 300 frames = 6 s at 50 Hz
+    for horizon_s, expected in ((2.0, 1), (10.0, 0)):  # horizon before / after the clip's end
+        cfg = EnvConfig(num_envs=2, stage="inject", randomization=RandomizationConfig(enabled=False),
+                        terminations=TerminationConfig(horizon_s=horizon_s, anchor_height=9.0,
+                                                       anchor_ori=9.0, ee_height=9.0))  # fmt: skip
+        env = TrackingEnv(cfg, lib, terrain=terrain)
+        env.sync_free = sync_free
+        td = env.reset()
+        env.start_frame.zero_()  # both episodes read the clip from its first frame (tracking
+        env.curriculum.level.zero_()  # failures are off, so only the timing matters here)
+        before = env.curriculum.level.clone()
+        ended = torch.zeros(2, dtype=torch.bool)
+        for _ in range(clip_frames + 10):
+            td["action"] = torch.zeros(2, 29)
+            out, td = env.step_and_maybe_reset(td)
+            ended |= out["next", "done"].squeeze(-1)
+            if bool(ended.all()):
+                break
+        assert bool(ended.all())
+        moved = (env.curriculum.level - before).tolist()
+        assert moved == [expected, expected], (horizon_s, moved)

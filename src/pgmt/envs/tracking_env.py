@@ -904,13 +904,15 @@ class TrackingEnv(EnvBase):
         frac = self.step_count.to(torch.float32) / self.horizon_steps
         self.recovery.update(torch.where(terminated, frac, torch.ones_like(frac)), done)
         trainable = done & (self._spec_episode == 0)  # spec episodes move no curriculum
+        # the terrain level rises only for an episode that reached the horizon: a clip that
+        # ended first says nothing of the terrain (short clips saturated the levels)
         if self.curriculum is not None:
             if self.sync_free:
-                self.curriculum.update(trainable, truncated, terminated, u=u_tile)
+                self.curriculum.update(trainable, timeout, terminated, u=u_tile)
             else:
                 ids = trainable.nonzero().squeeze(-1)
                 if ids.numel():
-                    self.curriculum.update(ids, truncated[ids], terminated[ids])
+                    self.curriculum.update(ids, timeout[ids], terminated[ids])
 
     def _reset_envs(self, mask: Tensor) -> Tensor:
         """Start new episodes in the envs where ``mask [N]`` is set; returns the selection.
