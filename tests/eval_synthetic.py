@@ -42,6 +42,8 @@ def synthetic_metrics(
         contact_tp=tp.astype(np.int64),
         contact_fp=rng.integers(0, 20, num).astype(np.int64),
         contact_fn=rng.integers(0, 20, num).astype(np.int64),
+        nonflat_share=rng.uniform(0, 1, num),
+        ref_nonflat_share=rng.uniform(0, 1, num),
     )
 
 

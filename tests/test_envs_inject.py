@@ -52,11 +52,24 @@ def test_episode_spec_tile_relaxation_and_delay(world):
     centre = torch.as_tensor(
         terrain.tile_center_w(levels.numpy(), cols.numpy()), dtype=torch.float32
     )
-    torch.testing.assert_close(env.sim.qpos[:, :2], centre, atol=1e-5, rtol=0)
-    # the robot stands on the terrain under its spawn point at the reference height above it
-    ground = torch.as_tensor(terrain.height_at(centre.numpy()), dtype=torch.float32)
-    ref_z = env.reference.read(env.clip_id, env.start_frame).body_pos_w[:, 0, 2]
-    torch.testing.assert_close(env.sim.qpos[:, 2], ref_z + ground, atol=1e-5, rtol=0)
+    # the reference's path over the episode's window is centred on the spec's tile (within
+    # the placement's jitter), and the robot starts where the placed reference starts
+    lib = env.motions
+    frames = min(env._window_frames, int(lib.num_frames[0]) - 1)
+    path = lib.body_pos_w[: frames + 1, 0, :2] + env.ref_offset_w[:, None, :2]  # [5, F, 2]
+    mid = (path.amin(1) + path.amax(1)) / 2
+    assert float((mid - centre).abs().max()) <= env.cfg.placement.jitter_m + 1e-4
+    torch.testing.assert_close(env.sim.qpos[:, :2], path[:, 0], atol=1e-5, rtol=0)
+    lv, col = terrain.tile_at(env.sim.qpos[:, :2].numpy())
+    assert lv.tolist() == levels.tolist() and col.tolist() == cols.tolist()
+    # with both feet on flat ground, at the reference height above it
+    ref = env.reference.read(env.clip_id, env.start_frame)
+    feet = ref.body_pos_w[:, env.layout.feet, :2] + env.ref_offset_w[:, None, :2]
+    ground = torch.as_tensor(terrain.height_at(feet.numpy()), dtype=torch.float32)  # [5, 2]
+    tol = env.cfg.placement.flat_tol_m
+    assert float((ground[:, 0] - ground[:, 1]).abs().max()) <= tol
+    torch.testing.assert_close(env.sim.qpos[:, 2], ref.body_pos_w[:, 0, 2] + ground.mean(-1),
+                               atol=tol, rtol=0)  # fmt: skip
     # relaxation: only stairs/boxes (and slopes) relax, growing with the level
     rc = env.cfg.relaxation
     shift = env.relax_shift["link_ori"][:, 0]

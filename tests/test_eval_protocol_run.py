@@ -66,8 +66,11 @@ def test_two_policies_get_identical_episodes_and_the_same_policy_identical_resul
     a1 = _evaluate(trained["seed0"], tmp_path / "a1", specs_a)
     b = _evaluate(trained["seed1"], tmp_path / "b", specs_b)
     a2 = _evaluate(trained["seed0"], tmp_path / "a2")
-    # 2 families x 2 levels x 2 episodes, in batches of 3 envs (the last one padded)
-    assert len(a1["episodes"]["index"]) == 8 and len(specs_a) == 3
+    # 2 families x 2 levels x 2 episodes, in batches of 3 envs (the last one padded), set once
+    # for the placement check before any episode runs and once to run them, the same both times
+    assert len(a1["episodes"]["index"]) == 8 and len(specs_a) == 6
+    for first, second in zip(specs_a[:3], specs_a[3:], strict=True):
+        assert all(torch.equal(first[k], second[k]) for k in first)
     for sa, sb in zip(specs_a, specs_b, strict=True):
         for key in sa:
             assert torch.equal(sa[key], sb[key]), key
@@ -81,7 +84,7 @@ def test_two_policies_get_identical_episodes_and_the_same_policy_identical_resul
     # policy's matmuls of another batch size round differently in the last bits)
     specs_big = []
     big = _evaluate(trained["seed0"], tmp_path / "big", specs_big, batch=64)
-    assert len(specs_big) == 1 and len(specs_big[0]["clip_ids"]) == 8
+    assert len(specs_big) == 2 and len(specs_big[0]["clip_ids"]) == 8
     for key in ("completed", "length_steps"):
         assert big["episodes"][key] == a1["episodes"][key], key
     for key in ("body_pos_err_m", "joint_rmse_rad"):
@@ -126,3 +129,21 @@ def test_every_episode_reference_moves_for_the_whole_horizon(trained, tmp_path):
     with pytest.raises(ValueError, match=r"no clip of the motion set lasts the 30-s .*"
                                          r"motion=lafan1.*eval.held_frames=true"):  # fmt: skip
         run(cfg, tmp_path / "b")
+
+
+def test_a_family_whose_terrain_the_references_hardly_meet_is_refused(trained, tmp_path):
+    """Half-second references barely leave their start, and the boxes cover little of a
+    tile: the boxes family is refused before any episode runs (measured median share 0.0;
+    slopes 1.0); each result episode records both shares."""
+    result = _evaluate(trained["seed0"], tmp_path / "ok")
+    for col in ("nonflat_share", "ref_nonflat_share"):
+        values = result["episodes"][col]
+        assert len(values) == 8 and all(0.0 <= v <= 1.0 for v in values)
+    medians = result["protocol"]["ref_nonflat_share_median"]
+    assert set(medians) == {"flat", "stairs"} and medians["flat"] == 0.0
+    cfg = _compose(["train=smoke", "task=eval", f"checkpoint={trained['seed0']}",
+                    "eval.horizon_s=0.5", "eval.episodes_per_cell=2", "eval.min_nonflat_share=0.3",
+                    "eval.families=[flat,slopes,boxes]", f"cache_dir={tmp_path}/cache"])  # fmt: skip
+    with pytest.raises(ValueError, match=r"hardly meet the terrain of \['boxes'\]"):
+        run(cfg, tmp_path / "refused")
+    assert not (tmp_path / "refused" / "eval_result.json").exists()

@@ -72,7 +72,7 @@ def test_curriculum_mask_updates_only_masked_envs_as_indices_do():
     for cur in (a, b):
         fam_of_col = torch.as_tensor(small_terrain().tile_family[0])[cur.col]
         assert torch.equal(fam_of_col, cur.family)
-    assert b.spawn_xy_w(MASK).shape == (N, 2) and a.spawn_xy_w(IDS).shape == (3, 2)
+    assert b.tile_centre_w(MASK).shape == (N, 2) and a.tile_centre_w(IDS).shape == (3, 2)
 
 
 def test_curriculum_make_compatible_by_mask():

@@ -59,30 +59,22 @@ def test_family_proportions_and_columns():
     assert frac[F["flat"]] == pytest.approx(0.5, abs=0.015) and frac[F["stairs"]] == 0
 
 
-def test_spawn_is_tile_centre_plus_seeded_offset():
+def test_tile_centre_is_the_centre_of_each_envs_tile():
     t = small_terrain()
-    a, b = _curr(50), _curr(50)
+    cur = _curr(50)
     ids = torch.arange(50)
-    sa, sb = a.spawn_xy_w(ids), b.spawn_xy_w(ids)
-    torch.testing.assert_close(sa, sb, rtol=0, atol=0)
-    centre = torch.as_tensor(t.tile_center_w(a.level.numpy(), a.col.numpy()), dtype=torch.float32)
-    off = sa - centre
-    assert off.abs().max() <= 0.5 + 1e-5 and off.std() > 0.2
-    lv, col = t.tile_at(sa.numpy())
-    np.testing.assert_array_equal(lv, a.level.numpy())
-    np.testing.assert_array_equal(col, a.col.numpy())
+    centre = torch.as_tensor(t.tile_center_w(cur.level.numpy(), cur.col.numpy()),
+                             dtype=torch.float32)  # fmt: skip
+    torch.testing.assert_close(cur.tile_centre_w(ids), centre, rtol=0, atol=0)
+    lv, col = t.tile_at(cur.tile_centre_w(ids).numpy())
+    np.testing.assert_array_equal(lv, cur.level.numpy())
+    np.testing.assert_array_equal(col, cur.col.numpy())
 
 
-def test_given_uniforms_place_the_spawn_and_pick_the_column():
+def test_given_uniforms_pick_the_column():
     t = small_terrain()
     cur = _curr(3)
     ids = torch.arange(3)
-    u = torch.tensor([[0.0, 0.5], [0.5, 0.5], [0.999, 0.25]])
-    centre = torch.as_tensor(t.tile_center_w(cur.level.numpy(), cur.col.numpy()))
-    want = centre.float() + (2 * u - 1) * 0.5  # spawn_offset_m = 0.5
-    torch.testing.assert_close(cur.spawn_xy_w(ids, u=u), want, rtol=0, atol=1e-6)
-    with pytest.raises(ValueError, match=r"expected \[3, 2\]"):
-        cur.spawn_xy_w(ids, u=u[:, :1])
     # make_compatible's second uniform picks the column: u in [k/n, (k+1)/n) -> k-th column
     stairs = t.family_columns("stairs")
     cur.family[:] = F["stairs"]
@@ -140,7 +132,7 @@ def test_make_compatible_keeps_ground_motions_off_stairs_and_caps_levels():
     moved = ground & ~torch.isin(before[0], torch.tensor([F["flat"], F["rough"]]))
     share = (cur.family[moved] == F["flat"]).float().mean()
     assert 0.4 < float(share) < 0.6
-    lv, col = small_terrain().tile_at(cur.spawn_xy_w(torch.arange(n)).numpy())
+    lv, col = small_terrain().tile_at(cur.tile_centre_w(torch.arange(n)).numpy())
     assert (small_terrain().tile_family[lv, col] == cur.family.numpy()).all()
     with pytest.raises(ValueError, match="allows no family"):
         cur.make_compatible(torch.tensor([0]), torch.full((1, 5), -1))
@@ -167,7 +159,7 @@ def test_state_dict_round_trip_continues_identically():
     b.load_state_dict(state)
     for cur in (a, b):
         cur.update(ids, ids % 2 == 0, ids % 3 == 0)
-    torch.testing.assert_close(a.spawn_xy_w(ids), b.spawn_xy_w(ids), rtol=0, atol=0)
+    torch.testing.assert_close(a.tile_centre_w(ids), b.tile_centre_w(ids), rtol=0, atol=0)
     assert torch.equal(a.level, b.level) and torch.equal(a.col, b.col)
     with pytest.raises(ValueError, match="envs"):
         _curr(8).load_state_dict(state)

@@ -20,3 +20,4 @@ eval:
   levels: [0, 9]
   horizon_s: 0.2
   batch_size: 4
+  min_nonflat_share: 0.0  # a 0.2-s episode barely leaves its start

@@ -436,7 +436,7 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
     from pgmt.eval.coverage import SIGMA_WARN, reference_coverage, warn_uncovered
     from pgmt.eval.protocol import episode_specs
     from pgmt.eval.results import build_result, collect, write_result
-    from pgmt.eval.runner import run_protocol
+    from pgmt.eval.runner import reference_nonflat_shares, run_protocol
     from pgmt.rl.checkpoint import load_checkpoint
     from pgmt.terrain import FAMILIES
 
@@ -488,6 +488,18 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
     start_frames = specs.start_frames(num_frames, 0 if ev.held_frames else horizon_frames(
         ev.horizon_s, env.dt, motions.fps))  # fmt: skip
     tile_cols = specs.tile_columns({f: env.terrain.family_columns(f) for f in ev.families})
+    shares = reference_nonflat_shares(env, specs, start_frames, tile_cols)
+    medians = {f: float(np.median(shares[specs.family_id == i])) for i, f in enumerate(ev.families)}
+    log.info("median share of each episode's reference on non-flat ground: %s",
+             ", ".join(f"{f} {m:.2f}" for f, m in medians.items()))  # fmt: skip
+    low = {f: m for f, m in medians.items() if f != "flat" and m < ev.min_nonflat_share}
+    if low:
+        raise ValueError(
+            f"the protocol's references hardly meet the terrain of {sorted(low)} (median share "
+            f"of frames with a foot on non-flat ground {low}, below "
+            f"eval.min_nonflat_share={ev.min_nonflat_share}): evaluate motions that travel "
+            "(motion=lafan1) over a long enough horizon, or lower eval.min_nonflat_share"
+        )
     log.info("evaluating %s on %d matched episodes of %g s", checkpoint, len(specs), ev.horizon_s)
     metrics = run_protocol(env, policy, specs, start_frames, tile_cols, horizon_steps,
                            ev.contact_force_threshold_n)  # fmt: skip
@@ -499,6 +511,7 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
         horizon_s=ev.horizon_s, horizon_steps=horizon_steps,
     )  # fmt: skip
     result["protocol"]["held_frames"] = bool(ev.held_frames)
+    result["protocol"]["ref_nonflat_share_median"] = medians
     result["protocol"]["excluded_clips"] = [
         n for n, ok in zip(motions.clip_names, long_enough.tolist(), strict=True) if not ok
     ]

@@ -138,6 +138,7 @@ def parse(mapping: Mapping[str, Any]) -> RunConfig:
 
 RETIRED_KEYS: dict[str, str] = {
     "trainer.cuda_graph_policy": "2026-12-12: TorchRL's policy CUDA graph failed its GPU check",
+    "curriculum.spawn_offset_m": "2026-12-21: episodes are placed by env.placement",
 }
 """Dotted config keys that older checkpoints may still hold -> when and why they went. None of
 them changed what a checkpoint's weights mean."""

@@ -11,6 +11,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from pgmt.envs.placement import PlacementConfig
+
 STAGES = ("pretrain", "inject")
 REWARD_GROUPS_PRETRAIN = ("upper", "lower", "aux")
 REWARD_GROUPS_INJECT = ("upper", "lower", "terrain", "aux")
@@ -252,6 +254,8 @@ class EnvConfig:
     terminations: TerminationConfig = field(default_factory=TerminationConfig)
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
+    placement: PlacementConfig = field(default_factory=PlacementConfig)
+    """Where a stage-2 episode's reference lies on its tile (`pgmt.envs.placement`)."""
 
     def __post_init__(self) -> None:
         if self.stage not in STAGES:

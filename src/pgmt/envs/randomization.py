@@ -23,6 +23,7 @@ PURPOSE = {
     "obs_noise": 7,
     "episode_seed": 11,
     "recovery": 12,
+    "placement": 13,
 }
 
 

@@ -31,6 +31,7 @@ from torchrl.envs import EnvBase
 from pgmt import robot
 from pgmt import rotations as R
 from pgmt.envs import observations as ob
+from pgmt.envs import placement as pl
 from pgmt.envs import randomization as rnd
 from pgmt.envs import relaxation as rx
 from pgmt.envs import terminations as tm
@@ -170,6 +171,12 @@ class TrackingEnv(EnvBase):
         self._compat_table = None
         if self.curriculum is not None and hasattr(self.curriculum, "max_level_table"):
             self._compat_table = self.curriculum.max_level_table(motions.tag_names)  # [T, F]
+        # the episode's window, read for its placement on the tile: root and both feet
+        self._window_frames = int(round(self.horizon_steps * self.frame_ratio))
+        self._placement_bodies = torch.cat(
+            (torch.zeros(1, dtype=torch.long), torch.as_tensor(self.layout.feet).cpu().long())
+        ).to(device)
+        self._foot_patch = pl.foot_patch(cfg.placement.foot_half_extent_m, device)
         self.relaxation = (
             rx.Relaxation(
                 cfg.relaxation, TERRAIN_FAMILIES,
@@ -211,6 +218,7 @@ class TrackingEnv(EnvBase):
         self.fail_count = torch.zeros(n, **lg)
         self.term_delay = torch.zeros(n, **lg)
         self.ref_offset_w = torch.zeros(n, 3, **f32)  # reference placement: xy shift, z = 0
+        self.ref_nonflat_share = torch.zeros(n, **f32)  # of the episode's window (placement)
         d_max = max(int(cfg.randomization.action_delay_steps[1]), 0)
         self.action_ring = torch.zeros(n, d_max + 1, j, **f32)  # newest first
         self.action_delay = torch.zeros(n, **lg)
@@ -423,6 +431,7 @@ class TrackingEnv(EnvBase):
             "episode_seed": self.episode_seed.clone(), "terrain_family": self.family.clone(),
             "terrain_level": self.level.clone(), "step": self.step_count.clone(),
             "recovering": self.recovering.clone(),
+            "ref_nonflat_share": self.ref_nonflat_share.clone(),
         }  # fmt: skip
 
     # ---- TorchRL hooks ---------------------------------------------------------------------
@@ -938,8 +947,8 @@ class TrackingEnv(EnvBase):
         m = rows(sel)
         u_env = torch.rand(m, 2, generator=self._gen, device=self.device)  # clip, start frame
         u_tile = None
-        if self.curriculum is not None:  # family redraw, column, spawn offset x and y
-            u_tile = torch.rand(m, 4, generator=self.curriculum.generator, device=self.device)
+        if self.curriculum is not None:  # family redraw, column
+            u_tile = torch.rand(m, 2, generator=self.curriculum.generator, device=self.device)
         if self.cfg.compile and is_mask(sel):
             return self._compiled_part("start")(sel, u_env, u_tile)
         return self._start_from_uniforms(sel, u_env, u_tile)
@@ -948,7 +957,7 @@ class TrackingEnv(EnvBase):
         self, sel: Tensor, u_env: Tensor, u_tile: Tensor | None
     ) -> tuple[Tensor, Tensor]:
         """`_start_episodes` given its uniforms ``u_env [·, 2]`` (the env's generator) and
-        ``u_tile [·, 4]`` (the curriculum's, with one)."""
+        ``u_tile [·, 2]`` (the curriculum's, with one)."""
         ids = self._all_ids if is_mask(sel) else sel
         m = rows(sel)
         cfg, dev = self.cfg, self.device
@@ -979,25 +988,34 @@ class TrackingEnv(EnvBase):
         put(self.start_frame, sel, start)
         put(self.step_count, sel, 0)
 
-        # terrain tile
+        # terrain tile, and where on it the reference goes (`pgmt.envs.placement`)
         spawn_xy = torch.zeros(m, 2, device=dev)
+        ground0 = torch.zeros(m, device=dev)
         family = torch.zeros(m, dtype=torch.long, device=dev)
         level = torch.zeros(m, dtype=torch.long, device=dev)
         if self.terrain is not None:
+            centre = torch.zeros(m, 2, device=dev)
             if self.curriculum is not None:
                 if self._compat_table is not None:  # behaviour-terrain rule by motion tag
                     compat = self._compat_table[self.motions.tag_ids[clip]]
-                    self.curriculum.make_compatible(sel, compat, u=u_tile[:, :2])
-                spawn_xy = self.curriculum.spawn_xy_w(sel, u=u_tile[:, 2:]).to(dev, torch.float32)
+                    self.curriculum.make_compatible(sel, compat, u=u_tile)
+                centre = self.curriculum.tile_centre_w(sel).to(dev, torch.float32)
                 family = take(self.curriculum.family, sel).to(dev).long()
                 level = take(self.curriculum.level, sel).to(dev).long()
             spec_tile = has_spec & (pending[:, 4] != _NO_SPEC)
             spec_level, spec_col = pending[:, 3].clamp_min(0), pending[:, 4].clamp_min(0)
-            spawn_xy = torch.where(
-                spec_tile[:, None], self._tile_center_w[spec_level, spec_col], spawn_xy
-            )
+            centre = torch.where(spec_tile[:, None], self._tile_center_w[spec_level, spec_col],
+                                 centre)  # fmt: skip
             family = torch.where(spec_tile, self._tile_family[spec_level, spec_col], family)
             level = torch.where(spec_tile, pending[:, 3], level)
+            pc = cfg.placement
+            pts = pl.window_points(self.motions, clip, start, self._window_frames,
+                                   pc.window_samples, self._placement_bodies)  # [·, S, 3, 2]
+            u_place = rnd.counter_uniform(seed, 0, rnd.PURPOSE["placement"], 2 * pc.candidates)
+            placed = pl.place(self.ground, centre, pts[:, :, 0], pts[:, :, 1:], u_place, pc,
+                              self._foot_patch)  # fmt: skip
+            spawn_xy, ground0 = placed.spawn_xy_w, placed.ground_z
+            put(self.ref_nonflat_share, sel, placed.nonflat_share)
         put(self.family, sel, family)
         put(self.level, sel, level)
         if self.inject:
@@ -1029,7 +1047,6 @@ class TrackingEnv(EnvBase):
         ref_root_w = ref.body_pos_w[:, 0]
         ref_root_quat_w = ref.body_quat_w[:, 0]
         put(self.ref_offset_w, sel, torch.nn.functional.pad(spawn_xy - ref_root_w[:, :2], (0, 1)))
-        ground0 = self.ground.height_at(spawn_xy) if self.ground is not None else 0.0
         dyaw = R.quat_from_yaw(d.init_root[:, 2])
         qpos = torch.empty(m, 36, device=dev)
         qpos[:, :2] = spawn_xy + d.init_root[:, :2]

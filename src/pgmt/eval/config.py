@@ -28,6 +28,10 @@ class EvalConfig:
     """Foot contact-force norm (N) above which the robot's foot counts as in contact."""
     result_name: str = "eval_result.json"
     """File name of the result JSON written into the run folder."""
+    min_nonflat_share: float = 0.1
+    """A non-flat family whose episodes' median share of reference frames with a foot on
+    non-flat ground (`pgmt.envs.placement`) lies below this is refused before any episode
+    runs: its terrain would hardly be met (in-place clips, a platform under the path)."""
     held_frames: bool = False
     """False: every episode's reference moves for the whole horizon: start frames leave at
     least ``horizon_s`` of clip, and clips shorter than that are left out (an error if none is

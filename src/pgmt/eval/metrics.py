@@ -138,6 +138,8 @@ class EpisodeMetrics:
     contact_tp: np.ndarray  # [N] int64
     contact_fp: np.ndarray  # [N] int64
     contact_fn: np.ndarray  # [N] int64
+    nonflat_share: np.ndarray  # [N] float64, active steps with a foot in contact on non-flat ground
+    ref_nonflat_share: np.ndarray  # [N] float64, the placed reference's window (NaN: unknown)
 
 
 class EpisodeMetricsAccumulator:
@@ -163,6 +165,7 @@ class EpisodeMetricsAccumulator:
         self._tp = torch.zeros(num_envs, **i64)
         self._fp = torch.zeros(num_envs, **i64)
         self._fn = torch.zeros(num_envs, **i64)
+        self._nonflat = torch.zeros(num_envs, **i64)
         self._finished = False
 
     def update(
@@ -173,13 +176,15 @@ class EpisodeMetricsAccumulator:
         joint_sq_err_mean: Tensor,
         contact_pred: Tensor,
         contact_ref: Tensor,
+        on_nonflat: Tensor | None = None,
     ) -> None:
         """Add one control step.
 
         ``active [N]`` bool marks envs whose episode is running on this step (an env passed
         ``False`` once, or that already has ``horizon_steps`` steps, stays excluded); errors are
         ``[N]`` (m, rad, rad^2 mean over joints; any value, even NaN, on excluded envs);
-        ``contact_pred, contact_ref [N, 2]`` bool (left, right foot).
+        ``contact_pred, contact_ref [N, 2]`` bool (left, right foot); ``on_nonflat [N]`` bool:
+        a foot in contact stands on non-flat ground (None: never).
         """
         if self._finished:
             raise RuntimeError("update() after finish(); make a new accumulator per batch")
@@ -213,9 +218,15 @@ class EpisodeMetricsAccumulator:
         self._tp += (pred & ref).sum(-1)
         self._fp += (pred & ~ref).sum(-1)
         self._fn += (~pred & ref).sum(-1)
+        if on_nonflat is not None:
+            self._nonflat += (on_nonflat.to(self.device) & a).to(torch.int64)
 
-    def finish(self, terminated_early: Tensor) -> EpisodeMetrics:
-        """Per-episode records; ``terminated_early [N]`` bool (a termination, not the horizon).
+    def finish(
+        self, terminated_early: Tensor, ref_nonflat_share: Tensor | None = None
+    ) -> EpisodeMetrics:
+        """Per-episode records; ``terminated_early [N]`` bool (a termination, not the horizon);
+        ``ref_nonflat_share [N]``: the placed reference's share of its window on non-flat
+        ground (None: NaN).
 
         Raises ``ValueError`` if an env had no active step (its episode was never run).
         """
@@ -240,7 +251,10 @@ class EpisodeMetricsAccumulator:
             contact_tp=self._tp.cpu().numpy(),
             contact_fp=self._fp.cpu().numpy(),
             contact_fn=self._fn.cpu().numpy(),
-        )
+            nonflat_share=self._nonflat.cpu().numpy() / steps,
+            ref_nonflat_share=np.full(self.num_envs, np.nan) if ref_nonflat_share is None
+            else ref_nonflat_share.detach().cpu().numpy().astype(np.float64),
+        )  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------

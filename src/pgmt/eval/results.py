@@ -89,6 +89,11 @@ EPISODE_COLUMNS: dict[str, type] = {
     "contact_fp": int,
     "contact_fn": int,
 }
+OPTIONAL_EPISODE_COLUMNS: dict[str, type] = {
+    "nonflat_share": float,  # active steps with a foot in contact on non-flat ground
+    "ref_nonflat_share": float,  # the placed reference's window on non-flat ground
+}
+"""Columns of result files written since the evaluation placed references on the terrain."""
 PROTOCOL_KEYS = (
     "seed",
     "episodes_per_cell",
@@ -157,6 +162,8 @@ def build_result(
         "contact_tp": metrics.contact_tp.tolist(),
         "contact_fp": metrics.contact_fp.tolist(),
         "contact_fn": metrics.contact_fn.tolist(),
+        "nonflat_share": _round(metrics.nonflat_share),
+        "ref_nonflat_share": _round(metrics.ref_nonflat_share),
     }
     result = {
         "schema_version": SCHEMA_VERSION,
@@ -299,7 +306,9 @@ def validate_result(result: Mapping, where: str = "result") -> None:
         )
     episodes = _need(result, "episodes", dict, where)
     n = protocol["num_episodes"]
-    for col, typ in EPISODE_COLUMNS.items():
+    columns = {**EPISODE_COLUMNS,
+               **{c: t for c, t in OPTIONAL_EPISODE_COLUMNS.items() if c in episodes}}  # fmt: skip
+    for col, typ in columns.items():
         values = _need(episodes, col, list, f"{where}.episodes")
         if len(values) != n:
             raise ResultFileError(f"{where}.episodes.{col}: {len(values)} values, num_episodes={n}")

@@ -22,6 +22,7 @@ from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm.auto import tqdm
 
+from pgmt.envs.placement import nonflat
 from pgmt.eval.metrics import (
     EpisodeMetrics,
     EpisodeMetricsAccumulator,
@@ -32,6 +33,41 @@ from pgmt.eval.metrics import (
 )
 from pgmt.eval.protocol import EpisodeSpecs
 from pgmt.eval.results import concat_episode_metrics
+
+
+def _batches(env, specs: EpisodeSpecs, start_frames: np.ndarray, tile_cols: np.ndarray):
+    """Per batch of ``env``'s size: the rows of the specs, after fixing them as the next
+    episodes of the envs (the last batch padded with its last row)."""
+    n, device = env.cfg.num_envs, env.device
+    num_episodes = len(specs)
+    for b in range(math.ceil(num_episodes / n)):
+        rows = np.arange(b * n, min((b + 1) * n, num_episodes))
+        padded = np.concatenate([rows, np.full(n - len(rows), rows[-1])])  # fill the last batch
+
+        def col(values: np.ndarray, padded=padded) -> torch.Tensor:
+            return torch.as_tensor(np.asarray(values)[padded], dtype=torch.long, device=device)
+
+        env.set_episode_specs(
+            torch.arange(n, device=device),
+            clip_ids=col(specs.clip_id),
+            start_frames=col(start_frames),
+            episode_seeds=col(specs.rand_seed),
+            terrain_levels=col(specs.level),
+            terrain_cols=col(tile_cols),
+        )
+        yield rows
+
+
+def reference_nonflat_shares(
+    env, specs: EpisodeSpecs, start_frames: np.ndarray, tile_cols: np.ndarray
+) -> np.ndarray:
+    """``[E]`` share of each episode's window whose placed reference feet stand on non-flat
+    ground: the episodes' starts only (a reset per batch, no step), the same for every policy."""
+    out = np.empty(len(specs))
+    for rows in _batches(env, specs, start_frames, tile_cols):
+        env.reset()
+        out[rows] = env.ref_nonflat_share[: len(rows)].cpu().numpy()
+    return out
 
 
 def run_protocol(
@@ -49,29 +85,12 @@ def run_protocol(
     ``start_frames [E]`` and ``tile_cols [E]`` are the specs resolved against the env's motion
     library and terrain; ``policy`` maps an observation tensordict to one with ``"action"``.
     """
-    n = env.cfg.num_envs
     num_episodes = len(specs)
     if len(start_frames) != num_episodes or len(tile_cols) != num_episodes:
         raise ValueError("start_frames and tile_cols need one entry per episode spec")
-    device = env.device
     parts = []
-    batches = math.ceil(num_episodes / n)
     bar = tqdm(total=num_episodes, desc="eval episodes", disable=not progress, unit="ep")
-    for b in range(batches):
-        rows = np.arange(b * n, min((b + 1) * n, num_episodes))
-        padded = np.concatenate([rows, np.full(n - len(rows), rows[-1])])  # fill the last batch
-
-        def col(values: np.ndarray, padded=padded) -> torch.Tensor:
-            return torch.as_tensor(np.asarray(values)[padded], dtype=torch.long, device=device)
-
-        env.set_episode_specs(
-            torch.arange(n, device=device),
-            clip_ids=col(specs.clip_id),
-            start_frames=col(start_frames),
-            episode_seeds=col(specs.rand_seed),
-            terrain_levels=col(specs.level),
-            terrain_cols=col(tile_cols),
-        )
+    for rows in _batches(env, specs, start_frames, tile_cols):
         metrics = _run_batch(env, policy, horizon_steps, contact_force_threshold_n)
         parts.append(_take(metrics, len(rows)))
         bar.update(len(rows))
@@ -87,6 +106,8 @@ def _run_batch(env, policy, horizon_steps: int, contact_threshold_n: float) -> E
     alive = torch.ones(n, dtype=torch.bool, device=device)
     terminated_early = torch.zeros(n, dtype=torch.bool, device=device)
     td: TensorDictBase = env.reset()
+    ref_share = env.ref_nonflat_share.clone()
+    feet = env.layout.feet
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(horizon_steps):
             stepped, td = env.step_and_maybe_reset(policy(td))
@@ -94,6 +115,11 @@ def _run_batch(env, policy, horizon_steps: int, contact_threshold_n: float) -> E
             done = nxt.get("done").reshape(n)
             terminated = nxt.get("terminated").reshape(n)
             ro = env.eval_readout()
+            contact = foot_contact_from_force(ro["foot_contact_force_w"], contact_threshold_n)
+            on_nonflat = None
+            if env.ground is not None:
+                feet_xy = ro["body_pos_w"][:, feet, :2]
+                on_nonflat = (nonflat(env.ground, feet_xy, env.cfg.placement) & contact).any(-1)
             acc.update(
                 active=alive & ~done,
                 body_pos_err_m=body_pos_error_m(
@@ -101,14 +127,13 @@ def _run_batch(env, policy, horizon_steps: int, contact_threshold_n: float) -> E
                 ),
                 body_ori_err_rad=body_ori_error_rad(ro["body_quat_w"], ro["ref_body_quat_w"]),
                 joint_sq_err_mean=joint_sq_error_mean(ro["joint_pos"], ro["ref_joint_pos"]),
-                contact_pred=foot_contact_from_force(
-                    ro["foot_contact_force_w"], contact_threshold_n
-                ),
+                contact_pred=contact,
                 contact_ref=ro["ref_contacts"],
+                on_nonflat=on_nonflat,
             )
             terminated_early |= alive & done & terminated
             alive &= ~done  # a clip-end truncation ends the episode short of the horizon
-    return acc.finish(terminated_early)
+    return acc.finish(terminated_early, ref_nonflat_share=ref_share)
 
 
 def _take(metrics: EpisodeMetrics, count: int) -> EpisodeMetrics:

@@ -36,8 +36,11 @@ class TerrainConfig:
     """Width of the flat (z = 0) border around all tiles (m); a multiple of ``resolution_m``."""
     tile_margin_m: float = 0.25
     """Flat z = 0 band along each tile's edge (m), so neighbouring tiles meet at the same height."""
-    platform_half_m: float = 1.0
-    """Half side of the flat square at each tile centre where robots spawn (m)."""
+    platform_half_m: float = 0.3
+    """Half side of the flat square at each tile centre (m): about the robot's footprint.
+    Episodes start wherever their reference's path is centred on the tile
+    (`pgmt.envs.placement`), so this is terrain, not a spawn pad (it was 1.0, a 2 x 2 m pad
+    that kept most in-place clips off the terrain)."""
     collision: dict[str, str] = field(default_factory=_default_collision)
     """Collision geometry per family: ``"box"`` (boxes from the grid) or ``"hfield"``."""
     solid_depth_m: float = 0.5
@@ -91,7 +94,5 @@ class CurriculumConfig:
     """Levels lost after a tracking failure."""
     reroll_at_max: bool = True
     """Completing an episode at the top level sends the env to a uniformly random level."""
-    spawn_offset_m: float = 0.5
-    """Spawn xy = tile centre + uniform offset in [-spawn_offset_m, spawn_offset_m]^2 (m)."""
     compat: dict[str, dict[str, int]] = field(default_factory=_default_compat)
     """Behaviour-terrain rule: motion tag -> {family: highest allowed level}."""

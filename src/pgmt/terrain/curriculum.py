@@ -129,13 +129,10 @@ class TerrainCurriculum:
         put(self.level, sel, new.clamp(0, self.max_level))
         self._pick_columns(sel, u[:, 1])
 
-    def spawn_xy_w(self, env_ids: Tensor, u: Tensor | None = None) -> Tensor:
-        """World xy ``[·, 2]`` of the selection: tile centre + uniform offset in
-        ``[-spawn_offset_m, +]^2`` (``u [·, 2]``: the uniforms, default: drawn here)."""
+    def tile_centre_w(self, env_ids: Tensor) -> Tensor:
+        """World xy ``[·, 2]`` of the centre of each selected env's tile."""
         sel = _selection(env_ids, self.device)
-        c = self._tile_center_w[take(self.level, sel), take(self.col, sel)]
-        u = self._uniforms(u, (rows(sel), 2))
-        return c + (2 * u - 1) * self.cfg.spawn_offset_m
+        return self._tile_center_w[take(self.level, sel), take(self.col, sel)]
 
     # --- behaviour-terrain compatibility ---------------------------------------------------------
     def max_level_table(self, tags: Sequence[str]) -> Tensor:
