@@ -165,9 +165,11 @@ def test_injection_keeps_stage1_weights_and_actions(kind):
 
 
 def test_injected_policy_learns_to_use_terrain():
-    """At the gate's zero start the gate gets a gradient; once it is open the encoder does; a
-    gate pushed below zero acts closed but still gets a gradient (it can reopen)."""
-    stage2 = inject_perception(_trained(build_policy(priv_dim=P)))
+    """A learned gate: at its zero start it gets a gradient; once it is open the encoder does;
+    a gate pushed below zero acts closed but still gets a gradient (it can reopen)."""
+    stage1 = _trained(build_policy(priv_dim=P))
+    learned = dataclasses.replace(stage1.cfg.terrain, gate="learned")
+    stage2 = inject_perception(stage1, terrain=learned)
     td = _obs(32)
 
     def grads():
@@ -279,3 +281,23 @@ def test_compiled_parts_give_the_eager_values_gradients_and_state_dict():
     for e, c in zip(outputs[:2] + grads[:2], outputs[2:] + grads[2:], strict=True):
         torch.testing.assert_close(c, e, rtol=1e-4, atol=1e-5)
     assert compiled.history._compiled_call_impl is not None  # the compiled path ran
+
+
+def test_the_scheduled_gate_opens_from_stage_1_to_plain_attention():
+    """The default gate: 0 at injection (the stage-1 actions), half open half way, then 1 and
+    held, where the IFM is plain attention over all its tokens (as the paper's, and as the
+    ``open`` gate from the start); logged as model/terrain_gate."""
+    stage1 = _trained(build_policy(priv_dim=P))
+    stage2 = inject_perception(stage1)
+    assert stage2.cfg.terrain.gate == "scheduled" and not stage2.ifm.terrain_gate.requires_grad
+    ramp = stage2.cfg.terrain.gate_open_iterations
+    td = _obs(64, flat_ground=False)
+    a1 = stage1.actor(td.clone())["loc"]
+    assert stage2.training_schedule(0) == {"model/terrain_gate": 0.0}
+    assert (stage2.actor(td.clone())["loc"] - a1).abs().max() < 1e-5
+    assert stage2.training_schedule(ramp // 2)["model/terrain_gate"] == pytest.approx(0.5, abs=0.01)
+    assert stage2.training_schedule(10 * ramp) == {"model/terrain_gate": 1.0}
+    opened = inject_perception(stage1, terrain=dataclasses.replace(stage1.cfg.terrain, gate="open"))
+    opened.load_state_dict(stage2.state_dict())  # the same weights; its gate is ones already
+    torch.testing.assert_close(stage2.actor(td.clone())["loc"], opened.actor(td.clone())["loc"])
+    assert (stage2.actor(td.clone())["loc"] - a1).abs().max() > 1e-3  # the terrain now counts

@@ -24,6 +24,7 @@ from pgmt.runconfig import (
     pretrain_key,
 )
 
+ROOT = Path(__file__).resolve().parents[1]
 ROWS = sorted(p.stem for p in (conf_dir() / "ablation").glob("*.yaml"))
 
 
@@ -119,6 +120,19 @@ def test_saved_configs_drop_retired_keys_only():
         parse_saved(saved)
 
 
+def test_saved_configs_keep_the_meaning_they_were_written_with():
+    """A config written before the terrain gate had modes was a learned gate (today's default
+    is scheduled); a config that names its mode keeps it. The committed stage-2 runs are old."""
+    old = default_mapping()
+    del old["model"]["terrain"]["gate"]
+    assert parse_saved(old).model.terrain.gate == "learned"
+    assert parse(default_mapping()).model.terrain.gate == "scheduled"
+    assert parse_saved(default_mapping()).model.terrain.gate == "scheduled"
+    committed = ROOT / "benchmarks" / "runs" / "stage2" / "config.yaml"
+    if committed.is_file():
+        assert parse_saved(yaml.safe_load(committed.read_text())).model.terrain.gate == "learned"
+
+
 @pytest.fixture(scope="module")
 def shared_cache(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("pretrain_cache")
@@ -141,6 +155,9 @@ def test_every_row_runs_one_smoke_iteration(row, tmp_path, shared_cache):
     assert saved["stage"] == saved["env"]["stage"] == saved["trainer"]["stage"] == cfg.stage
     if cfg.stage == "inject":
         assert Path(summary["pretrain_checkpoint"]).parent.parent.parent == shared_cache
+        record = json.loads((tmp_path / "metrics.jsonl").read_text().splitlines()[0])
+        if cfg.model.terrain.gate == "scheduled":  # closed at injection, logged every iteration
+            assert record["model/terrain_gate"] == 0.0
 
 
 @pytest.mark.slow

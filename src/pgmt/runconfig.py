@@ -144,10 +144,18 @@ RETIRED_KEYS: dict[str, str] = {
 them changed what a checkpoint's weights mean."""
 
 
+LEGACY_DEFAULTS: dict[str, Any] = {
+    "model.terrain.gate": "learned",  # 2026-12-21: the default became "scheduled"
+}
+"""Dotted keys whose default changed meaning since older configs were written -> the value
+those configs implied (they lack the key). Other missing keys take today's defaults."""
+
+
 def parse_saved(mapping: Mapping[str, Any]) -> RunConfig:
     """The typed run config stored in a checkpoint, minus keys retired since it was written
-    (``RETIRED_KEYS``); any other unknown key is still an error."""
-    data = dict(mapping)
+    (``RETIRED_KEYS``) and with the values older configs implied (``LEGACY_DEFAULTS``); any
+    other unknown key is still an error."""
+    data = _with_legacy_defaults(mapping)
     for dotted in RETIRED_KEYS:
         *parents, leaf = dotted.split(".")
         node: Any = data
@@ -208,6 +216,20 @@ def learning_changes(saved: Mapping[str, Any], current: Mapping[str, Any]) -> li
     keys = sorted(k for k in set(a) | set(b) if not _is_execution_key(k))
     norm = lambda v: json.dumps(v, sort_keys=True, default=str)  # noqa: E731 (tuple == list)
     return [(k, a.get(k), b.get(k)) for k in keys if norm(a.get(k)) != norm(b.get(k))]
+
+
+def _with_legacy_defaults(mapping: Mapping[str, Any]) -> dict[str, Any]:
+    data = json.loads(json.dumps(dict(mapping), default=str))  # a deep copy of plain values
+    for dotted, value in LEGACY_DEFAULTS.items():
+        *parents, leaf = dotted.split(".")
+        node = data
+        for part in parents:
+            if not isinstance(node.get(part), dict):
+                break
+            node = node[part]
+        else:
+            node.setdefault(leaf, value)
+    return data
 
 
 def pretrain_key(cfg: RunConfig) -> str:

@@ -65,6 +65,9 @@ class HistoryAttentionConfig:
     """attention heads"""
 
 
+TERRAIN_GATES = ("scheduled", "learned", "open")
+
+
 @dataclass
 class IntentFusionConfig:
     """Intent Fusion Module: RoPE cross-attention, query s_hist, keys/values
@@ -85,6 +88,9 @@ class IntentFusionConfig:
     """RoPE frequency base"""
     terrain_gate_init: float = 0.0
     """initial per-head gate on the terrain tokens' attention weights (0 = stage-1 output)"""
+    terrain_gate_mode: str = "scheduled"
+    """``scheduled`` (set from outside, `PGMTPolicy.training_schedule`), ``learned`` (a
+    parameter from ``terrain_gate_init``) or ``open`` (1: plain attention, the paper's IFM)"""
 
 
 @dataclass
@@ -231,8 +237,16 @@ class PolicyTerrainConfig:
     """`fixed` crop centres (m, robot frame)"""
     cnn_channels: list[int] = field(default_factory=lambda: [16, 32])
     """`cnn` convolution channels"""
+    gate: str = "scheduled"
+    """How the terrain tokens enter the IFM: ``scheduled`` (the gate on their attention weights
+    opens linearly from 0 at injection, actions unchanged, to 1, the paper's plain attention,
+    over ``gate_open_iterations``; logged as ``model/terrain_gate``), ``learned`` (a learned
+    per-head gate from ``gate_init``: the closed-gate variant; in both committed built-in
+    stage-2 runs it stayed below 0.08, the terrain barely used) or ``open`` (1 from the start)"""
+    gate_open_iterations: int = 200
+    """``scheduled``: stage-2 iterations over which the gate opens"""
     gate_init: float = 0.0
-    """initial IFM gate on terrain attention weights; 0 makes injection leave actions unchanged"""
+    """``learned``: initial gate (0 makes injection leave actions unchanged)"""
 
     def __post_init__(self) -> None:
         if self.encoder not in TERRAIN_ENCODER_KINDS:
@@ -241,6 +255,12 @@ class PolicyTerrainConfig:
             )
         if self.num_glimpses < 1:
             raise ValueError(f"model.terrain.num_glimpses={self.num_glimpses}: need at least 1")
+        if self.gate not in TERRAIN_GATES:
+            raise ValueError(f"model.terrain.gate={self.gate!r}: use one of {TERRAIN_GATES}")
+        if self.gate_open_iterations < 1:
+            raise ValueError(
+                f"model.terrain.gate_open_iterations={self.gate_open_iterations}: need >= 1"
+            )
 
 
 @dataclass
@@ -368,6 +388,7 @@ class PolicyConfig:
             num_terrain_tokens=self.num_terrain_tokens(),
             rope_base=self.rope_base,
             terrain_gate_init=self.terrain.gate_init,
+            terrain_gate_mode=self.terrain.gate,
         )
 
     def actor_config(self) -> ActorConfig:

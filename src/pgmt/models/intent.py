@@ -23,11 +23,13 @@ class IntentFusion(nn.Module):
     at 0, a key's rotation is its offset from the present.
 
     Perception injection: with ``num_terrain_tokens > 0`` each head scales the unnormalised
-    attention weights of the terrain tokens by a learned gate g_h = max(gamma_h, 0) (= a logit
-    bias log g_h). ``terrain_gate_init = 0`` gives exactly the stage-1 output at injection while
-    the gate still gets a gradient (see `attention.weighted_softmax_attention`); the clamp
-    passes gradients straight through, so a gate pushed below 0 stays closed but can reopen.
-    g_h = 1 is plain attention over all tokens (the paper's IFM).
+    attention weights of the terrain tokens by a gate g_h = max(gamma_h, 0) (= a logit bias
+    log g_h); g_h = 1 is plain attention over all tokens (the paper's IFM), g_h = 0 exactly the
+    stage-1 output. ``terrain_gate_mode``: ``scheduled`` (a buffer the trainer sets, see
+    `PGMTPolicy.training_schedule`; 0 at the start), ``open`` (a buffer of ones) or
+    ``learned`` (a parameter from ``terrain_gate_init`` that gets a gradient even at 0, see
+    `attention.weighted_softmax_attention`; the clamp passes gradients straight through, so a
+    gate pushed below 0 stays closed but can reopen).
     """
 
     def __init__(
@@ -39,10 +41,14 @@ class IntentFusion(nn.Module):
         num_terrain_tokens: int,
         rope_base: float,
         terrain_gate_init: float,
+        terrain_gate_mode: str = "learned",
     ) -> None:
         super().__init__()
         if terrain_gate_init < 0:
             raise ValueError(f"terrain_gate_init={terrain_gate_init} must be >= 0")
+        if terrain_gate_mode not in ("scheduled", "learned", "open"):
+            raise ValueError(f"terrain_gate_mode={terrain_gate_mode!r}: scheduled, learned, open")
+        self.terrain_gate_mode = terrain_gate_mode
         self.token_dim = token_dim
         self.num_heads = num_heads
         self.ref_dim = ref_dim
@@ -66,10 +72,13 @@ class IntentFusion(nn.Module):
         self.register_buffer("q_sin", q_sin, persistent=False)
         self.register_buffer("kv_cos", kv_cos, persistent=False)
         self.register_buffer("kv_sin", kv_sin, persistent=False)
-        if num_terrain_tokens > 0:
-            self.terrain_gate = nn.Parameter(torch.full((num_heads,), float(terrain_gate_init)))
-        else:
+        if num_terrain_tokens == 0:
             self.terrain_gate = None
+        elif terrain_gate_mode == "learned":
+            self.terrain_gate = nn.Parameter(torch.full((num_heads,), float(terrain_gate_init)))
+        else:  # the same state-dict entry, set from outside (scheduled) or fixed open
+            start = 1.0 if terrain_gate_mode == "open" else 0.0
+            self.register_buffer("terrain_gate", torch.full((num_heads,), start))
 
     def key_weight(self) -> Tensor | None:
         """Per-head, per-key weights ``[H, 1 + K + n]`` (1 for s_hist and references, the gate
@@ -79,7 +88,7 @@ class IntentFusion(nn.Module):
         gate = self.terrain_gate
         # Value max(gate, 0), gradient as if unclamped (straight-through): a gate pushed below
         # zero acts as closed but can still reopen when the terrain becomes useful.
-        gate = gate + (gate.clamp_min(0.0) - gate).detach()
+        gate = gate + (gate.clamp_min(0.0) - gate).detach() if gate.requires_grad else gate
         g = gate[:, None].expand(-1, self.num_terrain_tokens)
         ones = g.new_ones(self.num_heads, 1 + self.num_ref_frames)
         return torch.cat((ones, g), dim=1)

@@ -153,6 +153,19 @@ class PGMTPolicy(nn.Module):
         """Width of ``"state_value"``: G (split) or 1 (aggregate)."""
         return self.critic_head.num_values
 
+    @torch.no_grad()
+    def training_schedule(self, iteration: int) -> dict[str, float]:
+        """Before training iteration ``iteration`` (0 = the stage's first): open a
+        ``scheduled`` terrain gate to ``min(1, iteration / gate_open_iterations)``; returns
+        ``model/terrain_gate`` (the mean of max(gate, 0) over heads) where there is a gate."""
+        gate = self.ifm.terrain_gate
+        if gate is None:
+            return {}
+        t = self.cfg.terrain
+        if t.gate == "scheduled":
+            gate.fill_(min(1.0, iteration / t.gate_open_iterations))
+        return {"model/terrain_gate": float(gate.clamp_min(0.0).mean())}
+
     def compile_parts(self) -> None:
         """``torch.compile`` each part in place (`nn.Module.compile`: the state dict and the
         wrappers stay as they are). Acting, GAE's values and the PPO update (forward and

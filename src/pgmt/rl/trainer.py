@@ -382,6 +382,9 @@ class Trainer:
         t0 = time.perf_counter()
         if self._clock_origin is None:
             self._clock_origin = t0 - self.wall_s
+        # the model's own schedule (a terrain gate opening), set before the rollout acts
+        schedule = getattr(self.model, "training_schedule", None)
+        scheduled = schedule(self.iteration) if schedule is not None else {}
         phases = PhaseClock(self.device)
         data = next(self._collector_iter)
         log_prob_key = self.ppo.log_prob_key
@@ -391,7 +394,7 @@ class Trainer:
                 "return_log_prob=True"
             )
         phases.mark("collect")
-        metrics: dict[str, Any] = dict(self.tracker.consume(data))
+        metrics: dict[str, Any] = {**self.tracker.consume(data), **scheduled}
         # PPO normalises each chunk and minibatch itself (no normalised copy of the rollout);
         # the statistics move only after the update, as the collector acted with them
         batch = data.copy()
