@@ -109,7 +109,9 @@ def _run_batch(env, policy, horizon_steps: int, contact_threshold_n: float) -> E
     ref_share = env.ref_nonflat_share.clone()
     feet = env.layout.feet
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        for _ in range(horizon_steps):
+        for step in range(horizon_steps):
+            if step % 25 == 24 and not bool(alive.any()):  # every episode of the batch ended
+                break
             stepped, td = env.step_and_maybe_reset(policy(td))
             nxt = stepped.get("next")
             done = nxt.get("done").reshape(n)
