@@ -151,3 +151,20 @@ def test_the_curriculum_promotes_on_the_horizon_only(world, sync_free):
         assert bool(ended.all())
         moved = (env.curriculum.level - before).tolist()
         assert moved == [expected, expected], (horizon_s, moved)
+
+
+def test_reference_contacts_come_from_the_ground_under_the_placed_feet(world):
+    """The clip's flat-ground label holds on flat or higher ground (a planted foot stays
+    planted on a box), and is dropped where the terrain lies more than contact_reach_m below
+    the reference's sole (over a pit nothing is touched)."""
+    from pgmt.envs.ground import GroundGrid
+
+    env = make(world, n=4)
+    env.reset()
+    clip_label = env.reference.read(env.clip_id, env.start_frame).contacts.bool()
+    assert bool(clip_label.any())
+    for level, expect in ((0.0, clip_label), (0.2, clip_label),
+                          (-0.2, torch.zeros_like(clip_label))):  # fmt: skip
+        env.ground = GroundGrid(torch.full((4, 4), level), torch.tensor([-50.0, -50.0]), 40.0, "cpu")
+        env._read_state()
+        assert torch.equal(env._ref_contacts.bool(), expect), level

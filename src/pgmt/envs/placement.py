@@ -37,6 +37,10 @@ class PlacementConfig:
     """Half length and half width (m) of the patch under a foot that must be flat at the start
     and that decides whether a foot is on non-flat ground: the middle of the G1's sole (a
     heel or toe may overhang a riser, as on real stairs)."""
+    contact_reach_m: float = 0.03
+    """A reference foot the clip marks in contact keeps that label only where the terrain under
+    its placed sole lies at most this far below it (m): over a pit or stairs going down, the
+    flat-ground reference's planted foot touches nothing (labels from the height grid)."""
     nonflat_height_m: float = 0.01
     """Ground counts as non-flat where it lies this far (m) from z = 0, or varies this much
     under a foot patch: slopes, risers and treads, box tops, rough ground."""

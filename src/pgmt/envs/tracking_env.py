@@ -177,6 +177,11 @@ class TrackingEnv(EnvBase):
             (torch.zeros(1, dtype=torch.long), torch.as_tensor(self.layout.feet).cpu().long())
         ).to(device)
         self._foot_patch = pl.foot_patch(cfg.placement.foot_half_extent_m, device)
+        self._sole_depth = torch.tensor(  # [2] m from a foot body's origin down to its sole
+            [-float(robot.sole_points(sim.model, int(b))[:, 2].min())
+             for b in sim.layout.body_ids[self.layout.feet.cpu().numpy()]],
+            **f32,
+        )  # fmt: skip
         self.relaxation = (
             rx.Relaxation(
                 cfg.relaxation, TERRAIN_FAMILIES,
@@ -421,7 +426,7 @@ class TrackingEnv(EnvBase):
             "ref_body_pos_w": ref.body_pos_w + self.ref_offset_w.unsqueeze(1),
             "ref_body_quat_w": ref.body_quat_w, "ref_joint_pos": ref.joint_pos,
             "foot_contact_force_w": self.sim.foot_contact_force_w,
-            "ref_contacts": ref.contacts.bool(),
+            "ref_contacts": self._ref_contacts.bool(),
         }  # fmt: skip
 
     def episode_info(self) -> dict[str, Tensor]:
@@ -723,6 +728,14 @@ class TrackingEnv(EnvBase):
         body_pos = sim.body_pos_w
         qpos, qvel = sim.qpos, sim.qvel
         ground = spread = None
+        ref_contacts = ref.contacts
+        if self.inject and self.ground is not None:  # the label of the placed reference's feet
+            ref_feet = ref_pos[:, self.layout.feet]  # [N, 2, 3]
+            sole_above = ref_feet[..., 2] - self._sole_depth - self.ground.height_at(
+                ref_feet[..., :2]
+            )  # fmt: skip
+            ref_contacts = ref_contacts & (sole_above <= self.cfg.placement.contact_reach_m)
+        self._ref_contacts = ref_contacts
         foot_force = sim.foot_contact_force_w
         contact = foot_force.norm(dim=-1) > self.cfg.rewards.contact_force_threshold
         if self.ground is not None:
@@ -749,7 +762,7 @@ class TrackingEnv(EnvBase):
             body_contact_force_w=sim.body_contact_force_w if action is not None else None,
             foot_contact=contact,
             prev_foot_contact=self.prev_contact, prev_phase_time=self.phase_time,
-            touchdown_spread=spread, ref_contacts=ref.contacts,
+            touchdown_spread=spread, ref_contacts=ref_contacts,
             prev_anchor_lin_vel_w=self.prev_anchor_lin_vel, prev_ee_lin_vel_w=self.prev_ee_vel,
             prev_ref_ee_lin_vel_w=self.prev_ref_ee_vel,
             relax_shift=self.relax_shift, recovering=self.recovering,

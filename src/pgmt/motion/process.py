@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from pgmt import rotations as rot
+from pgmt.robot import sole_points
 from pgmt.motion.config import ContactConfig, MotionConfig, ValidationConfig, check_fps
 from pgmt.motion.formats import NUM_JOINTS, MotionFormatError, RawClip
 
@@ -127,30 +128,6 @@ def robot_info_from_model(
         model_hash=model_hash(model),
         foot_points_b=_both_feet_points(model, [int(bids[f]) for f in feet]),
     )
-
-
-def sole_points(model: mujoco.MjModel, foot_body: int) -> np.ndarray:
-    """Lowest points ``[P, 3]`` (foot body frame) of the colliding capsules and spheres of a foot
-    body: both capsule ends (or the sphere centre) moved down by the radius along body −z.
-    Without such geoms: the body origin only."""
-    pts = []
-    for g in range(model.ngeom):
-        if model.geom_bodyid[g] != foot_body or model.geom_contype[g] == 0:
-            continue
-        gtype = model.geom_type[g]
-        r = model.geom_size[g, 0]
-        pos = model.geom_pos[g]
-        if gtype == mujoco.mjtGeom.mjGEOM_CAPSULE:
-            mat = np.zeros(9)
-            mujoco.mju_quat2Mat(mat, model.geom_quat[g])
-            axis = mat.reshape(3, 3)[:, 2] * model.geom_size[g, 1]
-            ends = [pos + axis, pos - axis]
-        elif gtype == mujoco.mjtGeom.mjGEOM_SPHERE:
-            ends = [pos]
-        else:
-            continue
-        pts += [e - np.array([0.0, 0.0, r]) for e in ends]
-    return np.array(pts) if pts else np.zeros((1, 3))
 
 
 def _both_feet_points(model: mujoco.MjModel, foot_bodies: list[int]) -> np.ndarray:

@@ -29,6 +29,7 @@ from pgmt.robot.g1 import (
     g1_mjcf_path,
     load_g1_model,
     load_g1_spec,
+    sole_points,
 )
 
 __all__ = [
@@ -60,4 +61,5 @@ __all__ = [
     "g1_mjcf_path",
     "load_g1_model",
     "load_g1_spec",
+    "sole_points",
 ]

@@ -291,3 +291,27 @@ def load_g1_spec() -> mujoco.MjSpec:
 def load_g1_model() -> mujoco.MjModel:
     """The compiled G1 model on its own (no floor)."""
     return mujoco.MjModel.from_xml_path(str(g1_mjcf_path()))
+
+
+def sole_points(model: mujoco.MjModel, foot_body: int) -> np.ndarray:
+    """Lowest points ``[P, 3]`` (foot body frame) of the colliding capsules and spheres of a foot
+    body: both capsule ends (or the sphere centre) moved down by the radius along body −z.
+    Without such geoms: the body origin only."""
+    pts = []
+    for g in range(model.ngeom):
+        if model.geom_bodyid[g] != foot_body or model.geom_contype[g] == 0:
+            continue
+        gtype = model.geom_type[g]
+        r = model.geom_size[g, 0]
+        pos = model.geom_pos[g]
+        if gtype == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            mat = np.zeros(9)
+            mujoco.mju_quat2Mat(mat, model.geom_quat[g])
+            axis = mat.reshape(3, 3)[:, 2] * model.geom_size[g, 1]
+            ends = [pos + axis, pos - axis]
+        elif gtype == mujoco.mjtGeom.mjGEOM_SPHERE:
+            ends = [pos]
+        else:
+            continue
+        pts += [e - np.array([0.0, 0.0, r]) for e in ends]
+    return np.array(pts) if pts else np.zeros((1, 3))
