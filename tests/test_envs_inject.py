@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 import torch
 from torchrl.envs.utils import check_env_specs
@@ -168,3 +170,37 @@ def test_reference_contacts_come_from_the_ground_under_the_placed_feet(world):
         env.ground = GroundGrid(torch.full((4, 4), level), torch.tensor([-50.0, -50.0]), 40.0, "cpu")
         env._read_state()
         assert torch.equal(env._ref_contacts.bool(), expect), level
+
+
+def test_stage2_recovery_starts_from_states_fallen_on_the_episodes_own_tile(world, tmp_path):
+    """The terrain pool: robots fall on every tile and keep where they lay (fallen, on their
+    tile); a stage-2 recovery start takes a state of its own tile as it is, and the reference
+    starts where that robot lies; the recovery reward is on."""
+    from pgmt.envs.recovery import RecoveryPool, build_recovery_pool
+
+    terrain, lib = world
+    pool = build_recovery_pool(num_worlds=32, rounds=1, duration_s=1.5, seed=0, terrain=terrain)
+    tiles = terrain.num_levels * terrain.num_cols
+    assert pool.tiles is not None and int((pool.tile_count > 0).sum()) >= tiles - 2
+    lv, col = terrain.tile_at(pool.qpos[:, :2].numpy())
+    assert ((lv * terrain.num_cols + col) == pool.tiles.numpy()).all()
+    ground = torch.as_tensor(terrain.height_at(pool.qpos[:, :2].numpy()), dtype=torch.float32)
+    assert ((pool.qpos[:, 2] - ground) < 0.45).all()
+    loaded = RecoveryPool.load(pool.save(tmp_path / "pool.npz"))
+    assert torch.equal(loaded.tiles, pool.tiles) and torch.equal(loaded.qpos, pool.qpos)
+    cfg = EnvConfig(num_envs=6, stage="inject", randomization=RandomizationConfig(enabled=False),
+                    recovery=dataclasses.replace(EnvConfig().recovery, max_fraction=1.0))  # fmt: skip
+    env = TrackingEnv(cfg, lib, terrain=terrain, recovery_pool=loaded)
+    assert "recovery_upward_vel" in env.rewards.active_terms
+    assert "recovery_upward_vel" not in make(world).rewards.active_terms  # no pool, no term
+    env.recovery.survival.fill_(1.0)
+    env.reset()
+    tile = env.level * terrain.num_cols + env.curriculum.col
+    rec = env.recovering
+    assert bool(rec.any())
+    for i in rec.nonzero().squeeze(-1).tolist():
+        rows = (loaded.tiles == tile[i]).nonzero().squeeze(-1)
+        assert torch.isclose(loaded.qpos[rows], env.sim.qpos[i].float(), atol=1e-5).all(-1).any()
+    ref_root = env.reference.read(env.clip_id, env.start_frame).body_pos_w[:, 0, :2]
+    torch.testing.assert_close((ref_root + env.ref_offset_w[:, :2])[rec], env.sim.qpos[rec, :2],
+                               atol=1e-5, rtol=0)  # fmt: skip

@@ -11,7 +11,7 @@ import torch
 from pgmt.terrain import ElevationConfig
 from pgmt.terrain.elevation import ElevationMap, HeightGrid
 from pgmt.terrain.families import level_params
-from terrain_helpers import small_terrain
+from terrain_helpers import small_config, small_terrain
 
 OFF = dict(
     noise_std_m=0.0, offset_max_m=0.0, dropout_prob=0.0, delay_min_frames=0, delay_max_frames=0
@@ -19,8 +19,8 @@ OFF = dict(
 
 
 def _stairs_height(u: float, v: float, step: float, tread: float) -> float:
-    """Pyramid stairs of a 6 m tile by hand: 0.25 m flat edge band, 1 m spawn platform."""
-    inner, plat = 3.0 - 0.25, 1.0
+    """Pyramid stairs of a 6 m tile by hand: 0.25 m flat edge band, the centre platform."""
+    inner, plat = 3.0 - 0.25, small_config().platform_half_m
     n_steps = math.floor((inner - plat) / tread + 1e-9)
     d = max(abs(u), abs(v))
     return step * min(max(math.ceil((inner - d) / tread - 1e-9), 0), n_steps)

@@ -102,9 +102,9 @@ def test_boxes_reach_the_real_robots_037m_at_top_level():
     assert level_params("boxes", 9)["height_min_m"] >= 0.37
 
 
-def test_spawn_platform_is_flat_on_structured_tiles():
+def test_centre_platform_is_flat_on_structured_tiles():
     t = small_terrain()
-    plat = round(1.0 / t.resolution_m)
+    plat = round(t.cfg.platform_half_m / t.resolution_m)
     for fam in ("flat", "slopes", "stairs", "boxes"):
         for c in t.family_columns(fam):
             for lv in (0, 9):

@@ -126,12 +126,12 @@ def build_env(cfg: RunConfig, stage: str, motions, seed: int):
     from pgmt.terrain import ElevationMap, TerrainCurriculum, generate_terrain
 
     env_cfg = dataclasses.replace(cfg.env, stage=stage, seed=seed)
-    if stage == "pretrain" and env_cfg.recovery.enabled and env_cfg.recovery.pool_path is None:
-        pool = recovery_pool(cfg)
+    terrain = generate_terrain(cfg.terrain, seed=seed) if stage == "inject" else None
+    if env_cfg.recovery.enabled and env_cfg.recovery.pool_path is None:
+        pool = recovery_pool(cfg, terrain, seed)  # stage 2: fallen on this terrain's tiles
         env_cfg = dataclasses.replace(
             env_cfg, recovery=dataclasses.replace(env_cfg.recovery, pool_path=str(pool))
         )
-    terrain = generate_terrain(cfg.terrain, seed=seed) if stage == "inject" else None
     sim = make_sim_from_config(cfg.sim, build_scene(terrain))
     sampler = (
         AdaptiveSampler(motions.num_frames, motions.fps, cfg.sampler, device=cfg.device)
@@ -146,18 +146,28 @@ def build_env(cfg: RunConfig, stage: str, motions, seed: int):
                        curriculum=curriculum, elevation=elevation)  # fmt: skip
 
 
-def recovery_pool(cfg: RunConfig) -> Path:
-    """The offline pool of post-fall states for the recovery curriculum, built once per seed and
-    robot model into ``cache_dir`` (about 5 s of CPU simulation)."""
+def recovery_pool(cfg: RunConfig, terrain=None, terrain_seed: int | None = None) -> Path:
+    """The offline pool of post-fall states for the recovery curriculum, built once per seed,
+    robot model and terrain into ``cache_dir``: on flat ground (about 8 s of CPU simulation),
+    or fallen on every tile of ``terrain`` (stage 2; generated with ``terrain_seed``)."""
     from pgmt.envs.recovery import build_recovery_pool
     from pgmt.robot import g1_mjcf_path
 
     model_id = hashlib.sha256(g1_mjcf_path().read_bytes()).hexdigest()[:8]
-    path = Path(cfg.cache_dir) / f"recovery_pool-g1{model_id}-seed{cfg.seed}.npz"
+    where = ""
+    if terrain is not None:
+        blob = json.dumps([to_mapping(cfg.terrain), terrain_seed], sort_keys=True, default=str)
+        where = f"-terrain{hashlib.sha256(blob.encode()).hexdigest()[:8]}"
+    path = Path(cfg.cache_dir) / f"recovery_pool-g1{model_id}{where}-seed{cfg.seed}.npz"
     if not path.is_file():
         log.info("building the recovery pool (post-fall states) into %s", path)
         tmp = path.with_name(f"{path.stem}.rank{get_dist_info().rank}.tmp.npz")
-        build_recovery_pool(seed=cfg.seed).save(tmp)
+        if terrain is None:
+            pool = build_recovery_pool(seed=cfg.seed)
+        else:  # every tile a few times: a round per 64 tiles, twice
+            rounds = 2 * -(-terrain.num_levels * terrain.num_cols // 64)
+            pool = build_recovery_pool(seed=cfg.seed, terrain=terrain, rounds=rounds)
+        pool.save(tmp)
         os.replace(tmp, path)  # atomic: ranks building the same pool never see half a file
     return path
 

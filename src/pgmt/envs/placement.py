@@ -68,14 +68,12 @@ def window_points(
     return pos.reshape(*g.shape, bodies.numel(), 2)
 
 
-def nonflat(ground: GroundGrid, xy_w: Tensor, cfg: PlacementConfig) -> Tensor:
-    """Bool ``[...]``: the ground at ``xy_w [..., 2]`` is not the flat z = 0 plane (see
-    `PlacementConfig.nonflat_height_m`; an axis-aligned foot patch each)."""
-    zero = torch.zeros(xy_w.shape[:-1], device=xy_w.device)
-    spread = ground.spread_at(xy_w, zero, cfg.foot_half_extent_m)
-    return (ground.height_at(xy_w).abs() > cfg.nonflat_height_m) | (
-        spread > cfg.nonflat_height_m
-    )
+def nonflat(ground: GroundGrid, xy_w: Tensor, cfg: PlacementConfig, patch: Tensor) -> Tensor:
+    """Bool ``[...]``: the ground under a foot patch (``patch [P, 2]``, `foot_patch`) at
+    ``xy_w [..., 2]`` is not the flat z = 0 plane (`PlacementConfig.nonflat_height_m`)."""
+    h = ground.height_at(xy_w.unsqueeze(-2) + patch)  # [..., P]
+    thr = cfg.nonflat_height_m
+    return (h.abs().amax(-1) > thr) | (h.amax(-1) - h.amin(-1) > thr)
 
 
 def foot_patch(half_extent: tuple[float, float], device) -> Tensor:
@@ -123,5 +121,5 @@ def place(
     spawn_xy = spawn[rows, pick]  # [M, 2]
     ground_z = h[rows, pick].mean((-1, -2))
     placed_feet = feet_path_xy - start.view(m, 1, 1, 2) + spawn_xy.view(m, 1, 1, 2)  # [M, S, 2, 2]
-    on_nonflat = nonflat(ground, placed_feet, cfg).any(-1)  # [M, S]
+    on_nonflat = nonflat(ground, placed_feet, cfg, patch).any(-1)  # [M, S]
     return Placement(spawn_xy, ground_z, on_nonflat.float().mean(-1))

@@ -1006,8 +1006,10 @@ class TrackingEnv(EnvBase):
         ground0 = torch.zeros(m, device=dev)
         family = torch.zeros(m, dtype=torch.long, device=dev)
         level = torch.zeros(m, dtype=torch.long, device=dev)
+        tile = torch.zeros(m, dtype=torch.long, device=dev)  # level * columns + column
         if self.terrain is not None:
             centre = torch.zeros(m, 2, device=dev)
+            col = torch.zeros(m, dtype=torch.long, device=dev)
             if self.curriculum is not None:
                 if self._compat_table is not None:  # behaviour-terrain rule by motion tag
                     compat = self._compat_table[self.motions.tag_ids[clip]]
@@ -1015,12 +1017,14 @@ class TrackingEnv(EnvBase):
                 centre = self.curriculum.tile_centre_w(sel).to(dev, torch.float32)
                 family = take(self.curriculum.family, sel).to(dev).long()
                 level = take(self.curriculum.level, sel).to(dev).long()
+                col = take(self.curriculum.col, sel).to(dev).long()
             spec_tile = has_spec & (pending[:, 4] != _NO_SPEC)
             spec_level, spec_col = pending[:, 3].clamp_min(0), pending[:, 4].clamp_min(0)
             centre = torch.where(spec_tile[:, None], self._tile_center_w[spec_level, spec_col],
                                  centre)  # fmt: skip
             family = torch.where(spec_tile, self._tile_family[spec_level, spec_col], family)
             level = torch.where(spec_tile, pending[:, 3], level)
+            tile = level * self.terrain.num_cols + torch.where(spec_tile, spec_col, col)
             pc = cfg.placement
             pts = pl.window_points(self.motions, clip, start, self._window_frames,
                                    pc.window_samples, self._placement_bodies)  # [·, S, 3, 2]
@@ -1059,7 +1063,6 @@ class TrackingEnv(EnvBase):
         self._start_ref = ref  # the index path's _finish_episodes reads the same frames
         ref_root_w = ref.body_pos_w[:, 0]
         ref_root_quat_w = ref.body_quat_w[:, 0]
-        put(self.ref_offset_w, sel, torch.nn.functional.pad(spawn_xy - ref_root_w[:, :2], (0, 1)))
         dyaw = R.quat_from_yaw(d.init_root[:, 2])
         qpos = torch.empty(m, 36, device=dev)
         qpos[:, :2] = spawn_xy + d.init_root[:, :2]
@@ -1075,13 +1078,21 @@ class TrackingEnv(EnvBase):
         )
         qvel[:, 6:] = ref.joint_vel
         rec = torch.zeros(m, dtype=torch.bool, device=dev)
-        if self.recovery_pool is not None:
+        ref_start_xy = spawn_xy  # where the reference's root starts
+        pool = self.recovery_pool
+        if pool is not None:
             u = rnd.counter_uniform(seed, 0, rnd.PURPOSE["recovery"], 2)
             rec = (u[:, 0] < self.recovery.fraction) & ~has_spec
             if self.sync_free or bool(rec.any()):
-                pq, pv = self.recovery_pool.pick(u[:, 1], spawn_xy, ground0, d.init_root[:, 2])
+                if pool.tiles is None:  # flat pool: placed at the spawn point
+                    pq, pv = pool.pick(u[:, 1], spawn_xy, ground0, d.init_root[:, 2])
+                else:  # terrain pool: a state of the episode's tile, where it lay
+                    pq, pv, found = pool.pick_on_tile(u[:, 1], tile)
+                    rec = rec & found
+                    ref_start_xy = torch.where(rec[:, None], pq[:, :2], spawn_xy)
                 qpos = torch.where(rec[:, None], pq, qpos)
                 qvel = torch.where(rec[:, None], pv, qvel)
+        put(self.ref_offset_w, sel, torch.nn.functional.pad(ref_start_xy - ref_root_w[:, :2], (0, 1)))
         put(self.recovering, sel, rec)
         put(self._episode_block, sel, ob.episode_block(
             family[:, None] == self._family_ids, level, rec,

@@ -22,7 +22,7 @@ from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm.auto import tqdm
 
-from pgmt.envs.placement import nonflat
+from pgmt.envs.placement import foot_patch, nonflat
 from pgmt.eval.metrics import (
     EpisodeMetrics,
     EpisodeMetricsAccumulator,
@@ -108,6 +108,7 @@ def _run_batch(env, policy, horizon_steps: int, contact_threshold_n: float) -> E
     td: TensorDictBase = env.reset()
     ref_share = env.ref_nonflat_share.clone()
     feet = env.layout.feet
+    patch = foot_patch(env.cfg.placement.foot_half_extent_m, device)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         for step in range(horizon_steps):
             if step % 25 == 24 and not bool(alive.any()):  # every episode of the batch ended
@@ -121,7 +122,8 @@ def _run_batch(env, policy, horizon_steps: int, contact_threshold_n: float) -> E
             on_nonflat = None
             if env.ground is not None:
                 feet_xy = ro["body_pos_w"][:, feet, :2]
-                on_nonflat = (nonflat(env.ground, feet_xy, env.cfg.placement) & contact).any(-1)
+                on_nonflat = nonflat(env.ground, feet_xy, env.cfg.placement, patch)
+                on_nonflat = (on_nonflat & contact).any(-1)
             acc.update(
                 active=alive & ~done,
                 body_pos_err_m=body_pos_error_m(

@@ -36,11 +36,12 @@ class TerrainConfig:
     """Width of the flat (z = 0) border around all tiles (m); a multiple of ``resolution_m``."""
     tile_margin_m: float = 0.25
     """Flat z = 0 band along each tile's edge (m), so neighbouring tiles meet at the same height."""
-    platform_half_m: float = 0.3
-    """Half side of the flat square at each tile centre (m): about the robot's footprint.
-    Episodes start wherever their reference's path is centred on the tile
-    (`pgmt.envs.placement`), so this is terrain, not a spawn pad (it was 1.0, a 2 x 2 m pad
-    that kept most in-place clips off the terrain)."""
+    platform_half_m: float = 0.25
+    """Half side of the flat square at each tile centre (m): a 0.5-m square, about the
+    robot's footprint, and a multiple of the slopes' coarse heightfield cell (0.25 m, as the
+    edge band) so those stay coarse. Episodes start wherever their reference's path is centred
+    on the tile (`pgmt.envs.placement`), so this is terrain, not a spawn pad (it was 1.0, a
+    2 x 2 m pad that kept most in-place clips off the terrain)."""
     collision: dict[str, str] = field(default_factory=_default_collision)
     """Collision geometry per family: ``"box"`` (boxes from the grid) or ``"hfield"``."""
     solid_depth_m: float = 0.5
