@@ -56,16 +56,16 @@ class PlacementConfig:
 
 
 def window_points(
-    motions, clip_ids: Tensor, start: Tensor, frames: int, samples: int, bodies: Tensor
+    motions, xy_table: Tensor, clip_ids: Tensor, start: Tensor, frames: int, samples: int
 ) -> Tensor:
-    """World xy ``[M, samples, len(bodies), 2]`` of ``bodies`` at ``samples`` evenly spaced
-    frames of ``[start, start + frames]`` of each clip (its last frame where it ends first)."""
+    """World xy ``[M, samples, B, 2]`` of the bodies of ``xy_table [F, B, 2]`` (the library's
+    frames, e.g. ``motions.body_pos_w[:, bodies, :2]``) at ``samples`` evenly spaced frames of
+    ``[start, start + frames]`` of each clip (its last frame where it ends first)."""
     steps = torch.linspace(0.0, float(frames), samples, device=start.device).round().long()
     last = motions.num_frames[clip_ids] - 1  # [M]
     f = torch.minimum(start.long().unsqueeze(-1) + steps, last.unsqueeze(-1))  # [M, S]
     g = motions.offsets[clip_ids].unsqueeze(-1) + f  # [M, S] global frame index
-    pos = motions.body_pos_w[g.reshape(-1)][:, bodies, :2]  # [M * S, B, 2]
-    return pos.reshape(*g.shape, bodies.numel(), 2)
+    return xy_table[g.reshape(-1)].reshape(*g.shape, *xy_table.shape[1:])
 
 
 def nonflat(ground: GroundGrid, xy_w: Tensor, cfg: PlacementConfig, patch: Tensor) -> Tensor:

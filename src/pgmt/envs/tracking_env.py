@@ -173,9 +173,10 @@ class TrackingEnv(EnvBase):
             self._compat_table = self.curriculum.max_level_table(motions.tag_names)  # [T, F]
         # the episode's window, read for its placement on the tile: root and both feet
         self._window_frames = int(round(self.horizon_steps * self.frame_ratio))
-        self._placement_bodies = torch.cat(
-            (torch.zeros(1, dtype=torch.long), torch.as_tensor(self.layout.feet).cpu().long())
-        ).to(device)
+        self._window_xy = None  # [F, 3, 2] root and feet xy of every library frame (terrain)
+        if terrain is not None:
+            bodies = torch.cat((torch.zeros(1, dtype=torch.long), self.layout.feet.cpu().long()))
+            self._window_xy = motions.body_pos_w[:, bodies.to(device), :2].contiguous()
         self._foot_patch = pl.foot_patch(cfg.placement.foot_half_extent_m, device)
         self._sole_depth = torch.tensor(  # [2] m from a foot body's origin down to its sole
             [-float(robot.sole_points(sim.model, int(b))[:, 2].min())
@@ -1026,8 +1027,8 @@ class TrackingEnv(EnvBase):
             level = torch.where(spec_tile, pending[:, 3], level)
             tile = level * self.terrain.num_cols + torch.where(spec_tile, spec_col, col)
             pc = cfg.placement
-            pts = pl.window_points(self.motions, clip, start, self._window_frames,
-                                   pc.window_samples, self._placement_bodies)  # [·, S, 3, 2]
+            pts = pl.window_points(self.motions, self._window_xy, clip, start,
+                                   self._window_frames, pc.window_samples)  # [·, S, 3, 2]
             u_place = rnd.counter_uniform(seed, 0, rnd.PURPOSE["placement"], 2 * pc.candidates)
             placed = pl.place(self.ground, centre, pts[:, :, 0], pts[:, :, 1:], u_place, pc,
                               self._foot_patch)  # fmt: skip
