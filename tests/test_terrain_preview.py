@@ -69,7 +69,7 @@ def test_docs_carry_the_code_table():
 @pytest.mark.slow
 def test_bench_reports_flat_terrain_and_each_family():
     pytest.importorskip("pgmt.sim")
-    from pgmt.terrain.bench import bench_mujoco, random_poses
+    from pgmt.bench.terrain import bench_mujoco, random_poses
 
     t = small_terrain()
     q = random_poses(t, 64, seed=0, families=("stairs",))

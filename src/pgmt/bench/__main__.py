@@ -21,6 +21,7 @@ SUBCOMMANDS: dict[str, str] = {
     "used, torch, warp's pool, what is outside both, the driver's local-memory reserve",
     "policy": "one PPO minibatch through the stage-1/stage-2 policy: forward and "
     "forward+backward time, memory saved for the backward pass",
+    "terrain": "G1 step cost on the full terrain against a flat floor (C MuJoCo, mujoco-warp)",
 }
 
 

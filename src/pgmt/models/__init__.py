@@ -21,7 +21,6 @@ from pgmt.models.history import HistoryAttention
 from pgmt.models.intent import IntentFusion
 from pgmt.models.policy import PGMTPolicy, build_policy, inject_perception
 from pgmt.models.terrain import (
-    TERRAIN_ENCODERS,
     CnnTerrainEncoder,
     FixedTerrainEncoder,
     GlimpseTerrainEncoder,
@@ -30,7 +29,6 @@ from pgmt.models.terrain import (
 )
 
 __all__ = [
-    "TERRAIN_ENCODERS",
     "ActorConfig",
     "ActorHead",
     "CnnEncoderConfig",

@@ -270,11 +270,3 @@ class CnnTerrainEncoder(TerrainEncoder):
         f = self.conv(elevation[:, None]).flatten(2).transpose(1, 2)  # [B, 4, c2], row-major
         centres = self.cell_centres_m.expand(b, -1, -1)  # [B, 4, 2]
         return self.proj(torch.cat((f, centres), dim=-1)), centres
-
-
-TERRAIN_ENCODERS: dict[str, type[TerrainEncoder]] = {
-    "glimpse": GlimpseTerrainEncoder,
-    "none": ZeroMapTerrainEncoder,
-    "fixed": FixedTerrainEncoder,
-    "cnn": CnnTerrainEncoder,
-}

@@ -23,44 +23,9 @@ def main(argv: list[str] | None = None) -> int:
     pv.add_argument("--num-cols", type=int, default=None, help="override the number of columns")
     tb = sub.add_parser("table", help="print the per-family, per-level parameter table (markdown)")
     tb.add_argument("--levels", type=int, default=TerrainConfig().num_levels)
-    bn = sub.add_parser("bench", help="G1 step cost on the terrain vs flat (C MuJoCo, mujoco-warp)")
-    bn.add_argument("--worlds", type=int, default=32, help="worlds per C MuJoCo run")
-    bn.add_argument("--steps", type=int, default=100, help="control steps per run")
-    bn.add_argument("--repeats", type=int, default=3, help="runs per configuration (best kept)")
-    bn.add_argument("--warp", action="store_true", help="also time mujoco-warp")
-    bn.add_argument("--warp-worlds", type=int, default=8)
-    bn.add_argument("--warp-device", default="cpu", help="'cpu' or 'cuda'")
-    bn.add_argument("--warp-steps", type=int, default=20)
-    bn.add_argument(
-        "--warp-scenes", nargs="+", default=["flat", "terrain"], choices=["flat", "terrain"]
-    )
-    bn.add_argument("--skip-mujoco", action="store_true", help="only the mujoco-warp part")
-    bn.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     if args.cmd == "table":
         sys.stdout.write(table_markdown(args.levels))
-        return 0
-    if args.cmd == "bench":
-        import json
-
-        from pgmt.terrain.bench import bench_mjwarp, bench_mujoco
-
-        terrain = generate_terrain(TerrainConfig(), args.seed)
-        result = {}
-        if not args.skip_mujoco:
-            result["mujoco"] = bench_mujoco(
-                terrain, args.worlds, args.steps, args.repeats, args.seed
-            )
-        if args.warp:
-            result[f"mjwarp_{args.warp_device}"] = bench_mjwarp(
-                terrain,
-                args.warp_worlds,
-                args.warp_steps,
-                args.seed,
-                tuple(args.warp_scenes),
-                args.warp_device,
-            )
-        print(json.dumps(result, indent=1))
         return 0
     from pgmt.terrain.preview import terrain_mesh, write_preview
 

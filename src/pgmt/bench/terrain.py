@@ -1,4 +1,4 @@
-"""Step cost of the G1 on the full terrain against a flat floor (``python -m pgmt.terrain bench``).
+"""Step cost of the G1 on the full terrain against a flat floor (``python -m pgmt.bench terrain``).
 
 C MuJoCo (``pgmt.sim`` ``mujoco`` backend, one thread): worlds stand in the default pose at
 random points of every tile (feet over slopes, risers, box edges and rough ground), and are
@@ -165,3 +165,36 @@ def bench_mjwarp(
             rate = steps * sim.decimation * worlds / (time.perf_counter() - t0)
             out[name]["physics_steps_per_s"] = max(out[name].get("physics_steps_per_s", 0.0), rate)
     return out
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--worlds", type=int, default=32, help="worlds per C MuJoCo run")
+    p.add_argument("--steps", type=int, default=100, help="control steps per run")
+    p.add_argument("--repeats", type=int, default=3, help="runs per configuration (best kept)")
+    p.add_argument("--warp", action="store_true", help="also time mujoco-warp")
+    p.add_argument("--warp-worlds", type=int, default=8)
+    p.add_argument("--warp-device", default="cpu", help="'cpu' or 'cuda'")
+    p.add_argument("--warp-steps", type=int, default=20)
+    p.add_argument(
+        "--warp-scenes", nargs="+", default=["flat", "terrain"], choices=["flat", "terrain"]
+    )
+    p.add_argument("--skip-mujoco", action="store_true", help="only the mujoco-warp part")
+    p.add_argument("--seed", type=int, default=0)
+
+
+def run(args) -> int:
+    import json
+
+    from pgmt.terrain import TerrainConfig, generate_terrain
+
+    terrain = generate_terrain(TerrainConfig(), args.seed)
+    result = {}
+    if not args.skip_mujoco:
+        result["mujoco"] = bench_mujoco(terrain, args.worlds, args.steps, args.repeats, args.seed)
+    if args.warp:
+        result[f"mjwarp_{args.warp_device}"] = bench_mjwarp(
+            terrain, args.warp_worlds, args.warp_steps, args.seed, tuple(args.warp_scenes),
+            args.warp_device,
+        )  # fmt: skip
+    print(json.dumps(result, indent=1))
+    return 0
