@@ -19,8 +19,8 @@ from pgmt.rl.checkpoint import (
     save_checkpoint,
     set_rng_state,
 )
-from pgmt.run import conf_dir, run
-from pgmt.runconfig import parse
+from pgmt.runconfig import conf_dir, parse
+from pgmt.stages import run
 
 REPO = Path(__file__).resolve().parents[1]
 COMMITTED = sorted((REPO / "benchmarks" / "runs").glob("*/checkpoints/*.pt"))

@@ -30,8 +30,8 @@ def evaluate(name: str, out_dir: Path) -> dict:
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
-    from pgmt.run import conf_dir, run
-    from pgmt.runconfig import parse
+    from pgmt.runconfig import conf_dir, parse
+    from pgmt.stages import run
 
     overrides = [*OVERRIDES, f"checkpoint={REPO / CHECKPOINTS[name]}",
                  f"cache_dir={out_dir / 'cache'}"]  # fmt: skip

@@ -11,8 +11,8 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from pgmt.paper import build
-from pgmt.run import conf_dir, run
-from pgmt.runconfig import parse
+from pgmt.runconfig import conf_dir, parse
+from pgmt.stages import run
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow

@@ -64,8 +64,7 @@ def _lafan1_cfg(*overrides: str):
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
-    from pgmt.run import conf_dir
-    from pgmt.runconfig import parse
+    from pgmt.runconfig import conf_dir, parse
 
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
         cfg = compose(config_name="config", overrides=["motion=lafan1", *overrides])

@@ -22,8 +22,8 @@ from pgmt.rl.config import PPOConfig, TrainerConfig
 from pgmt.rl.ppo import PPOUpdate
 from pgmt.rl.toy import ToyReachEnv, make_toy_actor_critic
 from pgmt.rl.trainer import Trainer, latest_checkpoint
-from pgmt.run import conf_dir, run
-from pgmt.runconfig import parse
+from pgmt.runconfig import conf_dir, parse
+from pgmt.stages import run
 
 N = 4
 

@@ -14,15 +14,17 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from pgmt.config import ConfigError
-from pgmt.run import ALLOC_CONF_VAR, apply_cuda_alloc_conf, conf_dir, resolve_hardware, run
+from pgmt.hardware import ALLOC_CONF_VAR, apply_cuda_alloc_conf, resolve_hardware
 from pgmt.runconfig import (
     RETIRED_KEYS,
     RunConfig,
+    conf_dir,
     default_mapping,
     parse,
     parse_saved,
     pretrain_key,
 )
+from pgmt.stages import run
 
 ROOT = Path(__file__).resolve().parents[1]
 ROWS = sorted(p.stem for p in (conf_dir() / "ablation").glob("*.yaml"))
@@ -185,7 +187,7 @@ def test_main_command_line_trains_and_writes_its_run_folder(tmp_path):
 def test_a_cpu_run_asks_for_gloo(monkeypatch, tmp_path, device, backend):
     """NCCL cannot reduce CPU tensors: a CPU run under torchrun takes gloo, whatever the machine
     has; otherwise the session picks (NCCL where CUDA is)."""
-    import pgmt.run as run_module
+    import pgmt.stages as run_module
 
     asked = []
 

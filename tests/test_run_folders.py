@@ -18,8 +18,8 @@ from omegaconf import OmegaConf
 
 from pgmt.config import ConfigError
 from pgmt.rl.rundir import RunFolderBusy, RunLock
-from pgmt.run import conf_dir, run
-from pgmt.runconfig import parse, pretrain_key
+from pgmt.runconfig import conf_dir, parse, pretrain_key
+from pgmt.stages import run
 
 pytestmark = pytest.mark.slow
 

@@ -21,7 +21,6 @@ import torch
 
 from pgmt import robot
 from pgmt.sim import BatchedSim, build_scene, default_state, make_sim
-
 from physics_parity import assert_parity, judge
 
 pytestmark = pytest.mark.slow

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 import torch
 
-from pgmt.run import build_env, load_motions, resolve_hardware, with_num_envs
+from pgmt.build import build_env, load_motions
+from pgmt.hardware import resolve_hardware, with_num_envs
 from pgmt.runconfig import RunConfig
 from pgmt.sim import SimConfig, make_sim
 

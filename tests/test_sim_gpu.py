@@ -7,7 +7,6 @@ import torch
 
 from pgmt import robot
 from pgmt.sim import build_scene, default_state, make_sim
-
 from physics_parity import assert_parity, judge
 
 pytestmark = [

@@ -11,6 +11,7 @@ import hashlib
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from pgmt.config import ConfigError, from_mapping, to_mapping
@@ -247,3 +248,31 @@ def pretrain_key(cfg: RunConfig) -> str:
     shaping["iterations"] = cfg.stage_iterations("pretrain")
     blob = json.dumps(shaping, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:12]
+
+
+def conf_dir() -> Path:
+    """The Hydra config tree (inside the package in a wheel, else the repository's ``conf/``),
+    ready to compose: pgmt's defaults are registered in Hydra's ConfigStore as
+    ``pgmt_defaults`` (once; `conf/config.yaml` composes over them)."""
+    _register_defaults()
+    here = Path(__file__).resolve().parent
+    for candidate in (here / "conf", here.parents[1] / "conf"):
+        if (candidate / "config.yaml").is_file():
+            return candidate
+    raise FileNotFoundError(
+        f"pgmt's Hydra configs were not found in {here / 'conf'} or {here.parents[1] / 'conf'}; "
+        "reinstall pgmt (pip install -e .) from a full checkout"
+    )
+
+
+def _register_defaults() -> None:
+    from hydra.core.config_store import ConfigStore
+    from omegaconf import OmegaConf
+
+    store = ConfigStore.instance()
+    if "pgmt_defaults.yaml" not in store.repo:
+        store.store(name="pgmt_defaults", node=OmegaConf.create(default_mapping()))
+    # the run folder's suffix (conf/config.yaml): the paper row, or "main" for the main job
+    # (``oc.select`` falls back only for a missing key, and ``row`` is present as null)
+    if not OmegaConf.has_resolver("row_or_main"):
+        OmegaConf.register_new_resolver("row_or_main", lambda row: row or "main")

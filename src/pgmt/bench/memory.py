@@ -181,7 +181,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def measure(args: argparse.Namespace, tmp_dir: Path) -> tuple[list[Snapshot], dict[str, Any]]:
     """Build ``bench scale``'s PPO part step by step, a snapshot after each step."""
-    from pgmt.run import with_num_envs
+    from pgmt.hardware import with_num_envs
 
     scale_args = argparse.Namespace(
         device="cuda", backend="mjwarp", worlds=[args.worlds], steps_per_env=args.steps_per_env,

@@ -21,7 +21,7 @@ Columns of a row (scene ``flat`` = ``build_scene(None)`` with the stage-1 ``pret
   the G1 stands), randomisation on, ``--repeats`` interleaved blocks of ``--steps`` control
   steps, each side's fastest block.
 - PPO: the training configuration (``RunConfig`` defaults through ``resolve_hardware`` and
-  ``with_num_envs``; env and policy built by ``pgmt.run.build_env`` / ``build_policy_for``;
+  ``with_num_envs``; env and policy built by ``pgmt.build.build_env`` / ``build_policy_for``;
   stage-1 policy on flat, stage-2 on terrain, fresh weights), one warm-up ``Trainer.iterate()``
   then the mean of ``--ppo-iters`` timed ones of ``--steps-per-env`` steps per env; of which
   collect (the rollout: env steps and acting) and GAE + update, the trainer's
@@ -284,7 +284,7 @@ class Context:
     @property
     def ppo_motions(self):
         if self._ppo_motions is None:
-            from pgmt.run import load_motions
+            from pgmt.build import load_motions
 
             self._ppo_motions = load_motions(self.run_cfg)
         return self._ppo_motions
@@ -306,8 +306,8 @@ def resolve_device(device: str, backend: str) -> tuple[str, str]:
 def make_context(args: argparse.Namespace, tmp_dir: Path) -> Context:
     """Resolve the device and build the PPO ``RunConfig`` (training defaults, no wandb/bar)."""
     from pgmt.envs.config import EnvConfig, RecoveryConfig
+    from pgmt.hardware import apply_cuda_alloc_conf, resolve_hardware
     from pgmt.rl.config import PPOConfig, TrainerConfig
-    from pgmt.run import apply_cuda_alloc_conf, resolve_hardware
     from pgmt.runconfig import RunConfig
 
     device, backend = resolve_device(args.device, args.backend)
@@ -352,7 +352,7 @@ def measure_physics(ctx: Context, scene: str, n: int) -> dict[str, Any]:
 
 def build_ppo_env(ctx: Context, cfg: Any, scene: str):
     """The training env of ``scene``'s stage, as ``pgmt.run`` builds it (seeded)."""
-    from pgmt.run import build_env
+    from pgmt.build import build_env
 
     torch.manual_seed(cfg.seed)
     return build_env(cfg, SCENES[scene], ctx.ppo_motions, cfg.seed)
@@ -361,8 +361,8 @@ def build_ppo_env(ctx: Context, cfg: Any, scene: str):
 def build_ppo_trainer(ctx: Context, cfg: Any, scene: str, env, run_dir: Path):
     """The policy of ``scene``'s stage on ``env`` and its ``Trainer``, as ``pgmt.run`` builds
     them (``cfg``: ``ctx.run_cfg`` at the env's count)."""
+    from pgmt.build import build_policy_for
     from pgmt.rl.trainer import Trainer
-    from pgmt.run import build_policy_for
 
     stage = SCENES[scene]
     policy = build_policy_for(cfg, env, stage)
@@ -374,7 +374,7 @@ def build_ppo_trainer(ctx: Context, cfg: Any, scene: str, env, run_dir: Path):
 
 def measure_ppo(ctx: Context, scene: str, n: int) -> dict[str, Any]:
     """Real ``Trainer.iterate()`` calls of the stage of ``scene`` at ``n`` envs, with memory."""
-    from pgmt.run import with_num_envs
+    from pgmt.hardware import with_num_envs
 
     a, dev = ctx.args, ctx.device
     cfg = with_num_envs(ctx.run_cfg, n)

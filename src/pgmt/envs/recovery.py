@@ -145,6 +145,7 @@ def build_recovery_pool(
     gain_scale: tuple[float, float] = (0.0, 0.3),
     nthread: int = 0,
     terrain=None,
+    decimation: int = 4,
 ) -> RecoveryPool:
     """Simulate collapses on the CPU backend and keep the fallen end states.
 
@@ -153,11 +154,13 @@ def build_recovery_pool(
     ``gain_scale``, and fall for ``duration_s`` s holding the default targets. With a
     ``terrain`` (a `pgmt.terrain.Terrain`) the robots stand at random points of its tiles, in
     turn, on the ground there, and the pool keeps each state where it lay, with its tile.
+    ``decimation``: physics substeps per control step (the env's).
     """
     from pgmt import robot
     from pgmt.sim import build_scene, make_sim
 
-    sim = make_sim("mujoco", build_scene(terrain), num_worlds, decimation=4, nthread=nthread)
+    sim = make_sim("mujoco", build_scene(terrain), num_worlds, decimation=decimation,
+                   nthread=nthread)  # fmt: skip
     g = torch.Generator().manual_seed(seed)
     ids = torch.arange(num_worlds)
     q0 = torch.as_tensor(robot.DEFAULT_JOINT_POS, dtype=torch.float32)

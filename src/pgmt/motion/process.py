@@ -18,9 +18,9 @@ import numpy as np
 import torch
 
 from pgmt import rotations as rot
-from pgmt.robot import sole_points
 from pgmt.motion.config import ContactConfig, MotionConfig, ValidationConfig, check_fps
 from pgmt.motion.formats import NUM_JOINTS, MotionFormatError, RawClip
+from pgmt.robot import sole_points
 
 PROCESS_VERSION = "3"
 """Bump when processing changes, so cached clips are rebuilt."""

@@ -1,0 +1,142 @@
+"""Building a run's parts from its config: the motions, the env (simulator, terrain, sampler,
+curricula, recovery pool) and the policy, and the acting policy of a checkpoint."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+import os
+from pathlib import Path
+from typing import Any
+
+from pgmt.config import to_mapping
+from pgmt.rl.distributed import get_dist_info
+from pgmt.runconfig import RunConfig, parse_saved
+
+log = logging.getLogger("pgmt.run")
+
+
+def build_env(cfg: RunConfig, stage: str, motions, seed: int):
+    """The tracking env of ``stage`` with its simulator, terrain, sampler and curricula."""
+    from pgmt.envs.tracking_env import TrackingEnv
+    from pgmt.motion import AdaptiveSampler
+    from pgmt.sim import build_scene, make_sim_from_config
+    from pgmt.terrain import ElevationMap, TerrainCurriculum, generate_terrain
+
+    env_cfg = dataclasses.replace(cfg.env, stage=stage, seed=seed)
+    terrain = generate_terrain(cfg.terrain, seed=seed) if stage == "inject" else None
+    if env_cfg.recovery.enabled and env_cfg.recovery.pool_path is None:
+        pool = recovery_pool(cfg, terrain, seed)  # stage 2: fallen on this terrain's tiles
+        env_cfg = dataclasses.replace(
+            env_cfg, recovery=dataclasses.replace(env_cfg.recovery, pool_path=str(pool))
+        )
+    sim = make_sim_from_config(cfg.sim, build_scene(terrain))
+    sampler = (
+        AdaptiveSampler(motions.num_frames, motions.fps, cfg.sampler, device=cfg.device)
+        if env_cfg.adaptive_sampling
+        else None
+    )
+    curriculum = elevation = None
+    if terrain is not None:
+        curriculum = TerrainCurriculum(terrain, cfg.curriculum, cfg.num_envs, cfg.device, seed)
+        elevation = ElevationMap(terrain, cfg.elevation, cfg.num_envs, cfg.device, seed)
+    return TrackingEnv(env_cfg, motions, sim=sim, terrain=terrain, sampler=sampler,
+                       curriculum=curriculum, elevation=elevation)  # fmt: skip
+
+
+def recovery_pool(cfg: RunConfig, terrain=None, terrain_seed: int | None = None) -> Path:
+    """The offline pool of post-fall states for the recovery curriculum, built once per seed,
+    robot model and terrain into ``cache_dir``: on flat ground (about 8 s of CPU simulation),
+    or fallen on every tile of ``terrain`` (stage 2; generated with ``terrain_seed``)."""
+    from pgmt.envs.recovery import build_recovery_pool
+    from pgmt.robot import g1_mjcf_path
+
+    model_id = hashlib.sha256(g1_mjcf_path().read_bytes()).hexdigest()[:8]
+    where = ""
+    if terrain is not None:
+        blob = json.dumps([to_mapping(cfg.terrain), terrain_seed], sort_keys=True, default=str)
+        where = f"-terrain{hashlib.sha256(blob.encode()).hexdigest()[:8]}"
+    dec = cfg.env.decimation
+    where += f"-dec{dec}" if dec != 4 else ""  # 4: the name pools had before it was recorded
+    path = Path(cfg.cache_dir) / f"recovery_pool-g1{model_id}{where}-seed{cfg.seed}.npz"
+    if not path.is_file():
+        log.info("building the recovery pool (post-fall states) into %s", path)
+        tmp = path.with_name(f"{path.stem}.rank{get_dist_info().rank}.tmp.npz")
+        if terrain is None:
+            pool = build_recovery_pool(seed=cfg.seed, decimation=dec)
+        else:  # every tile a few times: a round per 64 tiles, twice
+            rounds = 2 * -(-terrain.num_levels * terrain.num_cols // 64)
+            pool = build_recovery_pool(seed=cfg.seed, terrain=terrain, rounds=rounds,
+                                       decimation=dec)  # fmt: skip
+        pool.save(tmp)
+        os.replace(tmp, path)  # atomic: ranks building the same pool never see half a file
+    return path
+
+
+def build_policy_for(cfg: RunConfig, env, stage: str):
+    """The policy of ``stage`` sized to ``env`` (privileged width, reward groups, K); its parts
+    compiled with ``trainer.compile_model``."""
+    from pgmt.models import build_policy
+
+    priv_dim = env.observation_spec["obs", "privileged"].shape[-1]
+    model_cfg = dataclasses.replace(
+        cfg.model,
+        priv_dim=int(priv_dim),
+        num_ref_frames=cfg.env.num_future,
+        history_len=cfg.env.history_len,
+        reward_groups=list(env.reward_groups),
+        perception=stage == "inject",
+    )
+    policy = build_policy(model_cfg).to(env.device)
+    if cfg.trainer.compile_model:
+        policy.compile_parts()
+    return policy
+
+
+def motion_set_record(cfg: RunConfig, motions) -> dict[str, Any]:
+    """What a run or a result says of its motions: the set's content id, the dataset, the
+    tag rules and each clip's motion group."""
+    return {
+        "id": motions.set_id, "dataset": cfg.motion.dataset, "tag_rules": cfg.motion.tag_rules,
+        "clips": list(motions.clip_names), "tags": list(motions.tags),
+    }  # fmt: skip
+
+
+def load_motions(cfg: RunConfig):
+    from pgmt.motion import MotionLibrary
+
+    return MotionLibrary.from_config(cfg.motion, device=cfg.device)
+
+
+def load_eval_policy(state: dict[str, Any], env):
+    """The deterministic, normalised actor of a training checkpoint, sized from the checkpoint."""
+    from pgmt.models import build_policy
+    from pgmt.models.config import STAGE1_GROUPS, STAGE2_GROUPS
+    from pgmt.rl.normalizer import NormalizedModule, ObservationNormalizer
+
+    stage = state["stage"]
+    trained = parse_saved(state["config"])
+    backbone = state["model"]["critic_head.backbone.0.weight"]  # [hidden, P + D]
+    model_cfg = dataclasses.replace(
+        trained.model,
+        priv_dim=int(backbone.shape[1]) - trained.model.token_dim,
+        num_ref_frames=trained.env.num_future,
+        history_len=trained.env.history_len,
+        perception=stage == "inject",
+        reward_groups=list(STAGE2_GROUPS if stage == "inject" else STAGE1_GROUPS),
+    )
+    policy = build_policy(model_cfg).to(env.device)
+    policy.load_state_dict(state["model"])
+    policy.eval()
+    normalizer = None
+    if state.get("normalizer"):
+        shapes = {
+            tuple(name[: -len("__mean")].split("__")): tuple(value.shape)
+            for name, value in state["normalizer"].items()
+            if name.endswith("__mean")
+        }
+        normalizer = ObservationNormalizer(shapes).to(env.device)
+        normalizer.load_state_dict(state["normalizer"])
+    return NormalizedModule(normalizer, policy.actor)
