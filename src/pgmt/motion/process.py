@@ -414,12 +414,21 @@ def _check_joint_units(raw: RawClip, info: RobotInfo, cfg: ValidationConfig) -> 
         )
 
 
-def _check_feet_below_pelvis(raw: RawClip, info: RobotInfo, cfg: ValidationConfig) -> None:
-    """Both feet above the pelvis (FK on up to 64 frames) in too many frames is an error."""
-    frames = np.unique(np.linspace(0, raw.num_frames - 1, min(64, raw.num_frames)).astype(int))
+def _sampled_body_positions(
+    raw: RawClip, info: RobotInfo, count: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Up to ``count`` evenly spaced frame indices of ``raw`` and FK body positions
+    ``[F, B, 3]`` there (the cheap look the validation checks take at a clip)."""
+    frames = np.unique(np.linspace(0, raw.num_frames - 1, min(count, raw.num_frames)).astype(int))
     pos, _ = forward_kinematics(
         info, raw.root_pos_w[frames], raw.root_quat_w[frames], raw.joint_pos[frames]
     )
+    return frames, pos
+
+
+def _check_feet_below_pelvis(raw: RawClip, info: RobotInfo, cfg: ValidationConfig) -> None:
+    """Both feet above the pelvis (FK on up to 64 frames) in too many frames is an error."""
+    frames, pos = _sampled_body_positions(raw, info, 64)
     feet_z = pos[:, list(info.feet_ids), 2].min(axis=1)
     above = feet_z > pos[:, 0, 2]  # body 0 = the pelvis (root)
     if above.mean() > cfg.max_feet_above_pelvis_fraction:
@@ -446,10 +455,7 @@ def _check_file_bodies(raw: RawClip, info: RobotInfo, cfg: ValidationConfig) -> 
         idx_ours = idx_file = list(range(len(info.body_names)))
     else:
         return  # unnamed bodies of another model: only the root (body 0) is used
-    frames = np.unique(np.linspace(0, raw.num_frames - 1, min(32, raw.num_frames)).astype(int))
-    pos, _ = forward_kinematics(
-        info, raw.root_pos_w[frames], raw.root_quat_w[frames], raw.joint_pos[frames]
-    )
+    frames, pos = _sampled_body_positions(raw, info, 32)
     err = np.linalg.norm(pos[:, idx_ours] - file_pos[frames][:, idx_file], axis=-1)  # [F, B]
     med = float(np.median(err, axis=0).max())  # the worst body's median over frames
     if med > cfg.body_check_error_m:
