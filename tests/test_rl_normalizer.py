@@ -149,7 +149,8 @@ def test_a_feature_that_never_varied_is_divided_by_the_floor_and_clipped():
     z = norm.normalize(TensorDict({"obs": {"a": x}}, [2]))["obs", "a"]
     std1 = float(norm.obs__a__var[1].sqrt())
     torch.testing.assert_close(z, torch.tensor([[10.0, 0.5 / std1], [0.8, -0.5 / std1]]))
-    torch.testing.assert_close(norm.sigmas(("obs", "a"), x)[0, 0], torch.tensor(16.0))
+    mean, divisor = norm.shift_scale(("obs", "a"), torch.float32)
+    assert float((0.8 - mean[0]) / divisor[0]) == pytest.approx(16.0)  # before the clip
     legacy = ObservationNormalizer({("obs", "a"): (2,)})
     state = norm.state_dict()
     del state["rule"]  # a checkpoint written before the rule was saved

@@ -55,7 +55,7 @@ def reference_coverage(
     j = len(JOINT_NAMES)
     x = torch.cat((motions.joint_pos - default_joint_pos.to(motions.joint_pos), motions.joint_vel),
                   dim=-1).float()  # [F, 58]  # fmt: skip
-    shift, scale = normalizer._shift_scale(REFERENCE_KEY, torch.float32)  # [K, 61]
+    shift, scale = normalizer.shift_scale(REFERENCE_KEY, torch.float32)  # [K, 61]
     z = ((x - shift[0, : 2 * j].to(x.device)) / scale[0, : 2 * j].to(x.device)).abs()  # [F, 58]
     names = [f"joint_pos.{n}" for n in JOINT_NAMES] + [f"joint_vel.{n}" for n in JOINT_NAMES]
     out = []

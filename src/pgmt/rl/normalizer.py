@@ -66,19 +66,7 @@ class ObservationNormalizer(nn.Module):
             self.register_buffer(f"{name}__var", torch.ones(tuple(shape), dtype=torch.float64))
             self.register_buffer(f"{name}__count", torch.zeros((), dtype=torch.float64))
         self.register_buffer("rule", torch.tensor([std_floor, eps, clip], dtype=torch.float64))
-        self._scaled: dict = {}  # (key, dtype) -> (mean, divisor) in dtype; see `_shift_scale`
-
-    @property
-    def std_floor(self) -> float:
-        return float(self.rule[0])
-
-    @property
-    def eps(self) -> float:
-        return float(self.rule[1])
-
-    @property
-    def clip(self) -> float:
-        return float(self.rule[2])
+        self._scaled: dict = {}  # (key, dtype) -> (mean, divisor) in dtype; see `shift_scale`
 
     def _stats(self, key: NestedKey) -> tuple[torch.Tensor, torch.Tensor]:
         name = self._names[key]
@@ -102,9 +90,10 @@ class ObservationNormalizer(nn.Module):
         self.load_state_dict({**own, **{k: state[k] for k in loaded}})
         return loaded
 
-    def _shift_scale(self, key: NestedKey, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(mean, std + eps)`` of ``key`` in ``dtype``, kept until the statistics change
-        (`update`, a state-dict load, a move): the collector normalises every step."""
+    def shift_scale(self, key: NestedKey, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(mean, max(std, std_floor) + eps)`` of ``key`` in ``dtype`` (``normalize`` maps x
+        to their clipped quotient), kept until the statistics change (`update`, a state-dict
+        load, a move): the collector normalises every step."""
         cached = self._scaled.get((key, dtype))
         if cached is None:
             mean, var = self._stats(key)
@@ -129,7 +118,7 @@ class ObservationNormalizer(nn.Module):
         clip = self._clip_value()
         for key in self.keys:
             x = td.get(key)
-            shift, scale = self._shift_scale(key, x.dtype)
+            shift, scale = self.shift_scale(key, x.dtype)
             z = (x - shift) / scale
             out.set(key, z if clip is None else z.clamp(-clip, clip))
         return out
@@ -142,12 +131,6 @@ class ObservationNormalizer(nn.Module):
             cached = None if c == float("inf") else c
             self._scaled["clip"] = cached
         return cached
-
-    def sigmas(self, key: NestedKey, x: torch.Tensor) -> torch.Tensor:
-        """``|x - mean| / divisor`` of ``key`` before the clip (how far ``x`` lies outside the
-        statistics, per element)."""
-        shift, scale = self._shift_scale(key, x.dtype)
-        return ((x - shift) / scale).abs()
 
     @torch.no_grad()
     def update(self, td: TensorDictBase) -> None:
