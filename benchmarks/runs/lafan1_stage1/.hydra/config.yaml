@@ -42,6 +42,17 @@ motion:
     joint_limit_tol_rad: 0.0001
     body_check_warn_m: 0.01
     body_check_error_m: 0.1
+    min_root_height_m: -0.5
+    max_root_distance_m: 10000.0
+    max_root_speed_mps: 15.0
+    quat_order_margin: 0.1
+    quat_order_min_up: 0.5
+    max_upside_down_fraction: 0.5
+    max_feet_above_pelvis_fraction: 0.5
+    degrees_threshold_rad: 6.2832
+    degrees_min_joints: 3
+    joint_limit_error_rad: 3.1416
+    max_duration_s: 3600.0
 sampler:
   bin_length_s: 1.0
   uniform_floor: 0.2
@@ -61,7 +72,7 @@ terrain:
     rough: 0.2
   border_m: 2.0
   tile_margin_m: 0.25
-  platform_half_m: 1.0
+  platform_half_m: 0.25
   collision:
     flat: box
     slopes: hfield
@@ -88,7 +99,6 @@ curriculum:
   promote_on_complete: 1
   demote_on_failure: 1
   reroll_at_max: true
-  spawn_offset_m: 0.5
   compat:
     ground:
       flat: 9
@@ -332,6 +342,16 @@ env:
     survival_start: 0.5
     survival_full: 0.9
     ema: 0.05
+  placement:
+    window_samples: 16
+    candidates: 16
+    jitter_m: 0.5
+    flat_tol_m: 0.02
+    foot_half_extent_m:
+    - 0.06
+    - 0.03
+    contact_reach_m: 0.03
+    nonflat_height_m: 0.01
 model:
   _target_: pgmt.models.policy.build_policy
   priv_dim: 0
@@ -384,6 +404,8 @@ model:
     cnn_channels:
     - 16
     - 32
+    gate: scheduled
+    gate_open_iterations: 200
     gate_init: 0.0
 ppo:
   gamma: 0.99
@@ -410,7 +432,7 @@ trainer:
   max_iterations: 30000
   seed: 0
   stage: pretrain
-  time_budget_s: 150
+  time_budget_s: 220
   compact_rollout: true
   normalize_observations: true
   normalize_keys: null
@@ -446,3 +468,6 @@ eval:
   batch_size: 4096
   contact_force_threshold_n: 5.0
   result_name: eval_result.json
+  min_nonflat_share: 0.1
+  held_frames: false
+resume_with_changes: true

@@ -118,14 +118,15 @@ hydra:
     - trainer.wandb=false
     - trainer.progress_bar=false
     - trainer.save_every=25
-    - trainer.time_budget_s=150
+    - trainer.time_budget_s=220
     - motion=lafan1
     - cache_dir=.gpudata/cache
     - matmul_precision=high
+    - +resume_with_changes=true
   job:
     name: run
     chdir: false
-    override_dirname: cache_dir=.gpudata/cache,device=cuda,matmul_precision=high,motion=lafan1,stage=pretrain,trainer.progress_bar=false,trainer.save_every=25,trainer.time_budget_s=150,trainer.wandb=false
+    override_dirname: +resume_with_changes=true,cache_dir=.gpudata/cache,device=cuda,matmul_precision=high,motion=lafan1,stage=pretrain,trainer.progress_bar=false,trainer.save_every=25,trainer.time_budget_s=220,trainer.wandb=false
     id: ???
     num: ???
     config_name: config

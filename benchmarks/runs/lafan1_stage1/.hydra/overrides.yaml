@@ -3,7 +3,8 @@
 - trainer.wandb=false
 - trainer.progress_bar=false
 - trainer.save_every=25
-- trainer.time_budget_s=150
+- trainer.time_budget_s=220
 - motion=lafan1
 - cache_dir=.gpudata/cache
 - matmul_precision=high
+- +resume_with_changes=true
