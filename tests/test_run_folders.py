@@ -1,6 +1,7 @@
 """Runs own their folder: one process at a time, a resume keeps the run's first config (and
-refuses changes to what it learns unless asked), a cut checkpoint falls back to the one before,
-a checkpoint is evaluated under its own row, wandb chunks share a group."""
+refuses changes to what it learns unless asked, then compares with the accepted segment), a cut
+checkpoint falls back to the one before, a checkpoint is evaluated under its own row, wandb
+chunks share a group."""
 
 from __future__ import annotations
 
@@ -99,8 +100,16 @@ def test_a_resume_keeps_the_first_config_and_refuses_learning_changes(tmp_path):
     assert resumes[1]["changes"] == [{"key": "ppo.entropy_coeff", "was": 0.005, "now": 0.02}]
     segment = yaml.safe_load((run_dir / resumes[1]["config"]).read_text())
     assert segment["ppo"]["entropy_coeff"] == 0.02
+    # the accepted segment is what later resumes compare with: its values go on without the
+    # flag, and going back to the first config's value is a change again
+    _chunk(_smoke(tmp_path, *CHUNK, "ppo.entropy_coeff=0.02"), run_dir)
+    with pytest.raises(ConfigError, match=r"config.resume-iter_0000002.yaml.*entropy_coeff"):
+        run(_smoke(tmp_path, *CHUNK), run_dir)
+    resumes = [json.loads(ln) for ln in (run_dir / "resumes.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in resumes] == [1, 2, 3]
+    assert resumes[2]["changes"] == []
     last = json.loads((run_dir / "metrics.jsonl").read_text().splitlines()[-1])
-    assert last["iteration"] == 3
+    assert last["iteration"] == 4
 
 
 def test_a_cut_latest_checkpoint_falls_back_to_the_one_before(tmp_path, caplog):

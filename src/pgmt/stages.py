@@ -57,21 +57,23 @@ def resume_candidates(cfg: RunConfig, stage: str, run_dir: Path) -> list[Path]:
 def resume_changes(
     cfg: RunConfig, resolved: dict[str, Any], run_dir: Path, motions, candidates: list[Path]
 ) -> list[tuple]:
-    """What shapes learning and differs between the run's first config (its ``config.yaml``,
-    else the checkpoint's) and this one, motion content included; refused unless
-    ``+resume_with_changes=true``. Keys the first config lacks (newer than it) take today's
-    defaults."""
+    """What shapes learning and differs between the config the run trains with now (its
+    ``config.yaml``, or that of its last resume with changes; else the checkpoint's) and this
+    one, motion content included; refused unless ``+resume_with_changes=true``. Keys the saved
+    config lacks (newer than it) take today's defaults."""
     from pgmt.rl.checkpoint import load_checkpoint
-    from pgmt.rl.rundir import read_config
+    from pgmt.rl.rundir import current_config
     from pgmt.runconfig import learning_changes
 
-    first = read_config(run_dir)
-    if first is None:
-        first = load_checkpoint(candidates[0]).get("config") or {}
-    first = to_mapping(parse_saved({k: v for k, v in first.items() if k != "hydra"}))
-    for section in (first, first["env"], first["trainer"]):
+    found = current_config(run_dir)
+    saved, where = found if found is not None else (None, None)
+    if saved is None:
+        saved = load_checkpoint(candidates[0]).get("config") or {}
+        where = candidates[0].name
+    saved = to_mapping(parse_saved({k: v for k, v in saved.items() if k != "hydra"}))
+    for section in (saved, saved["env"], saved["trainer"]):
         section["stage"] = resolved["stage"]
-    changes = learning_changes(first, resolved)
+    changes = learning_changes(saved, resolved)
     saved_set = run_dir / "motion_set.json"
     if saved_set.is_file():
         was = json.loads(saved_set.read_text()).get("id")
@@ -81,10 +83,10 @@ def resume_changes(
         listed = "; ".join(f"{k}: {a!r} -> {b!r}" for k, a, b in changes[:12])
         more = f" (and {len(changes) - 12} more)" if len(changes) > 12 else ""
         raise ConfigError(
-            f"{run_dir} holds a run trained with another config, and these changes shape what "
-            f"it learns: {listed}{more}. Resume with the run's own settings, start a new run "
-            "folder, or pass +resume_with_changes=true to continue with them (recorded as a "
-            "new segment of the run)"
+            f"{run_dir} holds a run trained with another config ({where}), and these changes "
+            f"shape what it learns: {listed}{more}. Resume with the run's own settings, start a "
+            "new run folder, or pass +resume_with_changes=true to continue with them (recorded "
+            "as a new segment of the run)"
         )
     return changes
 

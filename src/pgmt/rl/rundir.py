@@ -156,6 +156,22 @@ def read_config(run_dir: str | Path) -> dict[str, Any] | None:
     return yaml.safe_load(path.read_text()) if path.is_file() else None
 
 
+def current_config(run_dir: str | Path) -> tuple[dict[str, Any], str] | None:
+    """The config the run trains with now and its file: that of the last resume that changed
+    it (``config.resume-iter_N.yaml``, named in ``resumes.jsonl``), else ``config.yaml``;
+    None where the folder has neither."""
+    run_dir = Path(run_dir)
+    name = CONFIG_FILE
+    resumes = run_dir / RESUMES_FILE
+    if resumes.is_file():
+        for line in resumes.read_text().splitlines():
+            segment = json.loads(line).get("config") if line.strip() else None
+            if segment and (run_dir / segment).is_file():
+                name = segment
+    path = run_dir / name
+    return (yaml.safe_load(path.read_text()), name) if path.is_file() else None
+
+
 def record_resume(
     run_dir: str | Path,
     iteration: int,
