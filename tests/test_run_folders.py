@@ -127,6 +127,14 @@ def test_a_cut_latest_checkpoint_falls_back_to_the_one_before(tmp_path, caplog):
     assert (run_dir / "checkpoints" / "iter_0000002.pt").is_file()  # trained again from 1
 
 
+def test_the_summary_names_the_limit_that_ended_the_stage(tmp_path):
+    assert run(_smoke(tmp_path), tmp_path / "a")["stopped_by"] == "its 1 iterations"
+    cut = run(_smoke(tmp_path, "iteration_cap=50", "cpu_budget_minutes=0.0001"), tmp_path / "b")
+    assert cut["stopped_by"] == "cpu_budget_minutes=0.0001"
+    done = json.loads((tmp_path / "b" / "stage_done.json").read_text())
+    assert (done["reason"], done["iteration"]) == ("budget", 1)
+
+
 def test_a_checkpoint_is_evaluated_under_its_own_row_only(tmp_path):
     adhoc = Path(run(_smoke(tmp_path), tmp_path / "adhoc")["checkpoint"])
     with pytest.raises(ConfigError, match=r"trained as row None, not 'ours'.*no \+ablation"):

@@ -9,7 +9,7 @@ import logging
 import os
 from contextlib import nullcontext
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch
 
@@ -24,6 +24,11 @@ log = logging.getLogger("pgmt.run")
 DONE_FILE = "stage_done.json"
 
 
+class StageResult(NamedTuple):
+    checkpoint: Path
+    stopped_by: str  # the limit that ended the stage, in words
+
+
 def stage_done(run_dir: Path) -> dict[str, Any] | None:
     path = run_dir / DONE_FILE
     return json.loads(path.read_text()) if path.is_file() else None
@@ -31,8 +36,9 @@ def stage_done(run_dir: Path) -> dict[str, Any] | None:
 
 def train_stage(
     cfg: RunConfig, stage: str, run_dir: Path, motions, init_checkpoint: Path | None = None
-) -> Path:
-    """Train ``stage`` in ``run_dir`` (resuming a checkpoint there); returns the final checkpoint.
+) -> StageResult:
+    """Train ``stage`` in ``run_dir`` (resuming a checkpoint there); returns the final
+    checkpoint and what ended the stage.
 
     ``init_checkpoint``: the stage-1 checkpoint a stage-2 run starts from. The folder is
     locked for this process (rank 0) while it trains: a second run on it stops at once.
@@ -93,7 +99,7 @@ def resume_changes(
 
 def _train_stage(
     cfg: RunConfig, stage: str, run_dir: Path, motions, init_checkpoint: Path | None
-) -> Path:
+) -> StageResult:
     from pgmt.models import inject_perception
     from pgmt.rl.checkpoint import CorruptCheckpointError
     from pgmt.rl.rundir import record_resume, write_run_info
@@ -102,7 +108,7 @@ def _train_stage(
     done = stage_done(run_dir)
     if done is not None:
         log.info("%s: already trained in %s (%s)", stage, run_dir, done["reason"])
-        return Path(done["checkpoint"])
+        return StageResult(Path(done["checkpoint"]), f"trained before ({done['reason']})")
     dist_info = get_dist_info()
     resolved = to_mapping(cfg)
     for section in (resolved, resolved["env"], resolved["trainer"]):  # as built, not the defaults
@@ -173,10 +179,18 @@ def _train_stage(
         reason == "budget" and stage_budget is not None
         and (call_budget is None or stage_budget <= call_budget)
     )  # fmt: skip
+    if reason == "budget":
+        stopped_by = (f"cpu_budget_minutes={cfg.cpu_budget_minutes:g}" if stage_over
+                      else f"trainer.time_budget_s={call_budget:g}")  # fmt: skip
+    else:
+        stopped_by = f"its {trainer_cfg.max_iterations} iterations" if reason == "done" else (
+            "a signal"
+        )  # fmt: skip
+    log.info("%s: stopped by %s at iteration %d", stage, stopped_by, trainer.iteration)
     if stage_over and dist_info.is_main:
         (run_dir / DONE_FILE).write_text(json.dumps({
-            "stage": stage, "reason": reason, "iteration": trainer.iteration,
-            "checkpoint": str(final),
+            "stage": stage, "reason": reason, "stopped_by": stopped_by,
+            "iteration": trainer.iteration, "checkpoint": str(final),
         }) + "\n")  # fmt: skip
     if reason == "interrupted":
         raise SystemExit(f"interrupted: checkpoint saved in {run_dir}; rerun the same command "
@@ -186,7 +200,7 @@ def _train_stage(
                     "hydra.run.dir=%s to continue", stage, call_budget, trainer.iteration,
                     run_dir)  # fmt: skip
         raise SystemExit(0)
-    return final
+    return StageResult(final, stopped_by)
 
 
 def pretrain_checkpoint(cfg: RunConfig, motions) -> Path:
@@ -199,7 +213,7 @@ def pretrain_checkpoint(cfg: RunConfig, motions) -> Path:
     cache = Path(cfg.cache_dir) / f"pretrain-{pretrain_key(cfg)}"
     cache.mkdir(parents=True, exist_ok=True)
     log.info("stage 1 for this config lives in %s (reused by every row that shares it)", cache)
-    return train_stage(cfg, "pretrain", cache, motions)
+    return train_stage(cfg, "pretrain", cache, motions).checkpoint
 
 
 def run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
@@ -235,14 +249,15 @@ def _run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
         summary["result"] = str(_evaluate_locked(cfg, Path(cfg.checkpoint), run_dir, motions))
         return summary
     if cfg.stage == "pretrain":
-        final = train_stage(cfg, "pretrain", run_dir, motions)
+        final, stopped_by = train_stage(cfg, "pretrain", run_dir, motions)
     else:
         init = pretrain_checkpoint(cfg, motions)
         summary["pretrain_checkpoint"] = str(init)
-        final = train_stage(cfg, "inject", run_dir, motions, init_checkpoint=init)
+        final, stopped_by = train_stage(cfg, "inject", run_dir, motions, init_checkpoint=init)
     if not main_rank:  # rank 0 reports, and evaluates alone
         return {}
     summary["checkpoint"] = str(final)
+    summary["stopped_by"] = stopped_by
     if cfg.evaluate:
         summary["result"] = str(_evaluate_locked(cfg, final, run_dir, motions))
     return summary

@@ -49,6 +49,7 @@ from pgmt.rl.logger import MetricsLogger
 from pgmt.rl.normalizer import NormalizedModule, ObservationNormalizer
 from pgmt.rl.phases import PhaseClock
 from pgmt.rl.ppo import VALUE_KEY, PPOUpdate
+from pgmt.rl.progress import TrainingProgress
 
 log = logging.getLogger(__name__)
 
@@ -511,14 +512,11 @@ class Trainer:
                 resume_iteration=self.iteration if self._resumed else None,
             )
         previous = self._install_signal_handlers()
-        bar = tqdm(
-            total=stop_at,
-            initial=self.iteration,
-            disable=not (self.cfg.progress_bar and self.dist.is_main),
-            dynamic_ncols=True,
-            mininterval=1.0,
-            desc=self.cfg.stage,
-        )
+        bar = TrainingProgress(
+            stage=self.cfg.stage, iteration=self.iteration, stop_at=stop_at,
+            budget_s=self.cfg.time_budget_s,
+            enabled=self.cfg.progress_bar and self.dist.is_main,
+        )  # fmt: skip
         reason = "done"
         saved_at = None
         started = time.perf_counter()
@@ -532,8 +530,7 @@ class Trainer:
                     self._mark_resume = False
                 if self.logger is not None:
                     self.logger.log(record)
-                bar.update(1)
-                bar.set_postfix(self._postfix(record), refresh=False)
+                bar.update(self.iteration, self._postfix(record))
                 if self.iteration % self.cfg.save_every == 0:
                     self.save()
                     saved_at = self.iteration
