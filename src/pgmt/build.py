@@ -75,20 +75,35 @@ def recovery_pool(cfg: RunConfig, terrain=None, terrain_seed: int | None = None)
     return path
 
 
+def sized_to_env(model_cfg, env, elevation_resolution_m: float):
+    """``model_cfg`` with every input and output width read from ``env``'s specs (proprio,
+    history, reference, privileged, elevation, action), its reward groups and whether it has
+    an elevation map: the env owns the observation layout, the policy follows it."""
+    obs = env.observation_spec["obs"]
+    sizes = {
+        "obs_dim": obs["proprio"].shape[-1], "history_len": obs["history"].shape[-2],
+        "num_ref_frames": obs["reference"].shape[-2], "ref_dim": obs["reference"].shape[-1],
+        "priv_dim": obs["privileged"].shape[-1], "action_dim": env.action_spec.shape[-1],
+    }  # fmt: skip
+    extra: dict[str, Any] = {}
+    if "elevation" in obs.keys():
+        sizes["map_size"] = obs["elevation"].shape[-1]
+        extra["map_resolution_m"] = float(elevation_resolution_m)
+    return dataclasses.replace(
+        model_cfg, **{k: int(v) for k, v in sizes.items()}, **extra,
+        reward_groups=list(env.reward_groups), perception="elevation" in obs.keys(),
+    )  # fmt: skip
+
+
 def build_policy_for(cfg: RunConfig, env, stage: str):
-    """The policy of ``stage`` sized to ``env`` (privileged width, reward groups, K); its parts
-    compiled with ``trainer.compile_model``."""
+    """The policy of ``stage`` sized to ``env`` (`sized_to_env`); its parts compiled with
+    ``trainer.compile_model``."""
     from pgmt.models import build_policy
 
-    priv_dim = env.observation_spec["obs", "privileged"].shape[-1]
-    model_cfg = dataclasses.replace(
-        cfg.model,
-        priv_dim=int(priv_dim),
-        num_ref_frames=cfg.env.num_future,
-        history_len=cfg.env.history_len,
-        reward_groups=list(env.reward_groups),
-        perception=stage == "inject",
-    )
+    model_cfg = sized_to_env(cfg.model, env, cfg.elevation.resolution_m)
+    if model_cfg.perception != (stage == "inject"):
+        raise ValueError(f"the {stage} env {'lacks' if stage == 'inject' else 'has'} an "
+                         "elevation map: build it with build_env(cfg, stage, ...)")  # fmt: skip
     policy = build_policy(model_cfg).to(env.device)
     if cfg.trainer.compile_model:
         policy.compile_parts()
@@ -111,19 +126,20 @@ def load_motions(cfg: RunConfig):
 
 
 def load_eval_policy(state: dict[str, Any], env):
-    """The deterministic, normalised actor of a training checkpoint, sized from the checkpoint."""
+    """The deterministic, normalised actor of a training checkpoint, its inputs sized from
+    ``env`` (an env of the protocol: stage 2's observations, which hold stage 1's)."""
     from pgmt.models import build_policy
     from pgmt.models.config import STAGE1_GROUPS, STAGE2_GROUPS
     from pgmt.rl.normalizer import NormalizedModule, ObservationNormalizer
 
     stage = state["stage"]
     trained = parse_saved(state["config"])
+    # the protocol's env is a stage-2 env for every checkpoint: a stage-1 policy ignores its
+    # map, and its critic (unused here, but in the state dict) keeps its own width and groups
     backbone = state["model"]["critic_head.backbone.0.weight"]  # [hidden, P + D]
     model_cfg = dataclasses.replace(
-        trained.model,
+        sized_to_env(trained.model, env, trained.elevation.resolution_m),
         priv_dim=int(backbone.shape[1]) - trained.model.token_dim,
-        num_ref_frames=trained.env.num_future,
-        history_len=trained.env.history_len,
         perception=stage == "inject",
         reward_groups=list(STAGE2_GROUPS if stage == "inject" else STAGE1_GROUPS),
     )

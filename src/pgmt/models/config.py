@@ -369,23 +369,14 @@ class PolicyConfig:
             )
         return CnnEncoderConfig(channels=list(t.cnn_channels), **common)
 
-    def num_terrain_tokens(self) -> int:
-        """Terrain tokens the encoder emits (0 in stage 1)."""
-        if not self.perception:
-            return 0
-        if self.terrain.encoder in ("glimpse", "none"):
-            return self.terrain.num_glimpses
-        if self.terrain.encoder == "fixed":
-            return len(self.terrain.fixed_locations_m)
-        return 4  # cnn: 2x2 grid
-
-    def ifm_config(self) -> IntentFusionConfig:
+    def ifm_config(self, num_terrain_tokens: int = 0) -> IntentFusionConfig:
+        """``num_terrain_tokens``: what the built terrain encoder emits (its ``num_tokens``)."""
         return IntentFusionConfig(
             token_dim=self.token_dim,
             num_heads=self.num_heads,
             ref_dim=self.ref_dim,
             num_ref_frames=self.num_ref_frames,
-            num_terrain_tokens=self.num_terrain_tokens(),
+            num_terrain_tokens=num_terrain_tokens,
             rope_base=self.rope_base,
             terrain_gate_init=self.terrain.gate_init,
             terrain_gate_mode=self.terrain.gate,

@@ -66,7 +66,8 @@ class PGMTPolicy(nn.Module):
         self.history: HistoryAttention = build_module(cfg.history_config())
         tcfg = cfg.terrain_config()
         self.terrain: TerrainEncoder | None = None if tcfg is None else build_module(tcfg)
-        self.ifm: IntentFusion = build_module(cfg.ifm_config())
+        tokens = 0 if self.terrain is None else self.terrain.num_tokens
+        self.ifm: IntentFusion = build_module(cfg.ifm_config(tokens))
         self.actor_head: ActorHead = build_module(cfg.actor_config())
         self.critic_head: CriticHead = build_module(cfg.critic_config())
         # Wrappers are kept in a plain dict: registering them would list every parameter twice.
