@@ -301,3 +301,20 @@ def test_the_scheduled_gate_opens_from_stage_1_to_plain_attention():
     opened.load_state_dict(stage2.state_dict())  # the same weights; its gate is ones already
     torch.testing.assert_close(stage2.actor(td.clone())["loc"], opened.actor(td.clone())["loc"])
     assert (stage2.actor(td.clone())["loc"] - a1).abs().max() > 1e-3  # the terrain now counts
+
+
+def test_injection_into_a_built_policy_fills_it_and_builds_nothing(monkeypatch):
+    stage1 = _trained(build_policy(priv_dim=P))
+    fresh = inject_perception(stage1)
+    target = build_policy(fresh.cfg)
+    builds = []
+    monkeypatch.setattr("pgmt.models.policy.build_policy", lambda *a, **k: builds.append(a))
+    assert inject_perception(stage1, into=target) is target and builds == []
+    sd = fresh.state_dict()
+    for name, value in target.state_dict().items():
+        if name.startswith("terrain."):  # a new part: its own initialisation
+            continue
+        assert torch.equal(value, sd[name]), name
+    other = build_policy(dataclasses.replace(fresh.cfg, critic_type="aggregate"))
+    with pytest.raises(ValueError, match=r"differs in \['critic_type'\]"):
+        inject_perception(stage1, into=other)

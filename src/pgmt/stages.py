@@ -164,10 +164,8 @@ def _train_stage(
             )
             stage1 = build_policy(stage1_cfg).to(env.device)
             stage1.load_state_dict(state)
-            injected = inject_perception(
-                stage1, reward_groups=list(env.reward_groups), priv_dim=policy.cfg.priv_dim
-            )
-            model.load_state_dict(injected.state_dict())
+            inject_perception(stage1, reward_groups=list(env.reward_groups),
+                              priv_dim=policy.cfg.priv_dim, into=model)  # fmt: skip
 
         trainer.warm_start(init_checkpoint, load_stage1)
         log.info("%s: learning rate %.3g at the start (ppo.warm_start_lr=%s)",

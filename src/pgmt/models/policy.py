@@ -225,6 +225,7 @@ def inject_perception(
     terrain_encoder: str | None = None,
     reward_groups: Sequence[str] = STAGE2_GROUPS,
     priv_dim: int | None = None,
+    into: PGMTPolicy | None = None,
     **overrides: Any,
 ) -> PGMTPolicy:
     """Stage 2 from a stage-1 policy: add the terrain encoder (its tokens join the IFM's
@@ -234,7 +235,8 @@ def inject_perception(
     (must contain the stage-1 groups; rows copied by name, new heads start at 0), ``priv_dim``
     (>= stage 1's; new privileged features appended at the end start with zero weight) and
     other `PolicyConfig` fields of the new parts (``terrain``, ...) may change; the
-    architecture of the stage-1 parts may not (their state dicts load strictly).
+    architecture of the stage-1 parts may not (their state dicts load strictly). ``into``: a
+    stage-2 policy already built to that config, which is filled and returned (nothing built).
 
     With ``terrain_gate_init = 0`` (default) the returned policy's action mean and the values
     of the stage-1 groups equal the stage-1 policy's on every input (float rounding only).
@@ -248,8 +250,15 @@ def inject_perception(
         changes["terrain"] = dataclasses.replace(cfg1.terrain, encoder=terrain_encoder)
     if priv_dim is not None:
         changes["priv_dim"] = priv_dim
-    device = next(stage1.parameters()).device
-    stage2 = build_policy(cfg1, **changes).to(device)
+    if into is None:
+        stage2 = build_policy(cfg1, **changes).to(next(stage1.parameters()).device)
+    else:
+        expected = dataclasses.replace(cfg1, **changes)
+        if into.cfg != expected:
+            diff = [f.name for f in dataclasses.fields(expected)
+                    if getattr(into.cfg, f.name) != getattr(expected, f.name)]  # fmt: skip
+            raise ValueError(f"inject_perception(into=...): its config differs in {diff}")
+        stage2 = into
 
     stage2.history.load_state_dict(stage1.history.state_dict(), strict=True)
     stage2.actor_head.load_state_dict(stage1.actor_head.state_dict(), strict=True)
