@@ -48,13 +48,22 @@ def ee_height_failure(state: TrackingState, threshold: float) -> Tensor:
     return (err.abs() > threshold).any(-1)
 
 
+FAILURE_TESTS = ("anchor_height", "anchor_ori", "ee_height")
+"""the failure tests, in the column order of `failure_tests`"""
+
+
+def failure_tests(state: TrackingState, cfg: TerminationConfig) -> Tensor:
+    """``[N, 3]`` bool: each failure test of `FAILURE_TESTS` this step."""
+    return torch.stack((
+        anchor_height_failure(state, cfg.anchor_height),
+        anchor_ori_failure(state, cfg.anchor_ori),
+        ee_height_failure(state, cfg.ee_height),
+    ), dim=-1)  # fmt: skip
+
+
 def tracking_failure(state: TrackingState, cfg: TerminationConfig) -> Tensor:
     """[N] bool: any of the three failure tests holds this step."""
-    return (
-        anchor_height_failure(state, cfg.anchor_height)
-        | anchor_ori_failure(state, cfg.anchor_ori)
-        | ee_height_failure(state, cfg.ee_height)
-    )
+    return failure_tests(state, cfg).any(-1)
 
 
 def termination_delay(level: Tensor, cfg: TerminationConfig) -> Tensor:

@@ -48,6 +48,9 @@ from pgmt.sim.base import concrete_device
 TERRAIN_FAMILIES = ("flat", "slopes", "stairs", "boxes", "rough")
 _NO_SPEC = -1
 # root entries step_mdp drops (TorchRL: "next", the done keys, the reward, the reset flag)
+END_CAUSES = (*tm.FAILURE_TESTS, "nonfinite", "timeout", "clip_end")
+"""what ends an episode, as logged in ``episode/end/<cause>`` (share of the finished episodes;
+a tracking failure counts each test that held at its end, so the shares may sum above 1)"""
 _STEP_MDP_EXCLUDED = frozenset(("next", "done", "terminated", "truncated", "reward", "_reset"))
 _READOUTS = ("qpos", "qvel", "body_pos_w", "body_quat_w", "body_lin_vel_w", "body_ang_vel_w",
              "foot_contact_force_w")  # fmt: skip
@@ -564,9 +567,14 @@ class TrackingEnv(EnvBase):
         cfg = self.cfg
         self.step_count += 1
         state = self._read_state(action=action, sim=sim)
-        reward, _ = self.rewards.compute(state)
+        reward, terms = self.rewards.compute(state)
         reward = torch.nan_to_num(reward, nan=0.0, posinf=0.0, neginf=0.0)  # diverged worlds
-        failing = tm.tracking_failure(state, cfg.terminations)
+        if terms:  # each term's unweighted value, summed over the worlds, for its mean per step
+            values = torch.nan_to_num(torch.stack(list(terms.values())), 0.0, 0.0, 0.0)
+            self._stats["terms"] += values.sum(-1)
+        self._stats["term_steps"] += reward.shape[0]
+        tests = tm.failure_tests(state, cfg.terminations)  # [N, 3]
+        failing = tests.any(-1)
         self.fail_count.copy_(tm.update_failure_count(self.fail_count, failing))
         in_grace = self.recovering & (self.step_count <= self.grace_steps)
         terminated = tm.failure_terminated(self.fail_count, self.term_delay) & ~in_grace
@@ -575,6 +583,8 @@ class TrackingEnv(EnvBase):
         nonfinite = self._action_bad | self._obs_bad
         nonfinite = nonfinite | ~(torch.isfinite(sim.qpos).all(-1) & torch.isfinite(sim.qvel).all(-1))
         self._nonfinite.copy_(nonfinite)
+        # the tests that ended each tracking failure (several may hold at once)
+        self._stats["ends"][:3] += (tests & (terminated & ~nonfinite).unsqueeze(-1)).sum(0)
         terminated = terminated | nonfinite
         truncated = tm.time_out(self.step_count, self.horizon_steps)
         if cfg.terminations.end_of_clip == "truncate":
@@ -894,7 +904,9 @@ class TrackingEnv(EnvBase):
         z = lambda *s: torch.zeros(*s, device=self.device)  # noqa: E731
         return {"count": z(()), "length": z(()), "timeouts": z(()), "failures": z(()),
                 "returns": z(len(self.reward_groups)), "starts": z(()), "recovery_starts": z(()),
-                "level": z(()), "nonfinite": z(()), "clipped": z(()), "actions": z(())}  # fmt: skip
+                "level": z(()), "nonfinite": z(()), "clipped": z(()), "actions": z(()),
+                "ends": z(len(tm.FAILURE_TESTS) + 1), "terms": z(len(self.rewards.active_terms)),
+                "term_steps": z(())}  # fmt: skip
 
     def _record_finished(self, done: Tensor, terminated: Tensor, truncated: Tensor) -> None:
         """Statistics, recovery schedule and curriculum of the episodes that end where
@@ -918,6 +930,7 @@ class TrackingEnv(EnvBase):
         s["length"] += (self.step_count.to(torch.float32) * d).sum()
         timeout = truncated & (self.step_count >= self.horizon_steps)
         s["timeouts"] += (timeout & done).sum()
+        s["ends"][3] += (truncated & ~timeout & done).sum()  # the clip ended first
         s["failures"] += terminated.sum()
         s["nonfinite"] += (self._nonfinite & done).sum()
         s["returns"] += (self.episode_return * d.unsqueeze(-1)).sum(0)
@@ -1152,6 +1165,13 @@ class TrackingEnv(EnvBase):
             out["episode/failure_rate"] = math.nan
             for name in self.reward_groups:
                 out[f"episode/return/{name}"] = math.nan
+        ends = dict(zip(END_CAUSES, [*s["ends"][:3].tolist(), float(s["nonfinite"]),
+                                     float(s["timeouts"]), float(s["ends"][3])], strict=True))  # fmt: skip
+        for cause, n in ends.items():
+            out[f"episode/end/{cause}"] = n / c if c > 0 else math.nan
+        steps = float(s["term_steps"])
+        for i, term in enumerate(self.rewards.active_terms):
+            out[f"reward/{term}"] = float(s["terms"][i]) / steps if steps else math.nan
         out["episode/count"] = c
         out["env/nonfinite_worlds"] = float(s["nonfinite"])
         actions = float(s["actions"])
