@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from pgmt.build import build_env, load_motions
-from pgmt.envs.tracking_env import END_CAUSES
+from pgmt.envs.episode_stats import END_CAUSES
 from pgmt.hardware import resolve_hardware, with_num_envs
 from pgmt.runconfig import RunConfig
 

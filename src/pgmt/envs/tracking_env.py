@@ -19,8 +19,6 @@ terminations/truncations → bookkeeping → resets of finished envs → observa
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -35,39 +33,24 @@ from pgmt.envs import placement as pl
 from pgmt.envs import randomization as rnd
 from pgmt.envs import relaxation as rx
 from pgmt.envs import terminations as tm
+from pgmt.envs.autoreset import FastAutoresetMixin
 from pgmt.envs.config import EnvConfig
+from pgmt.envs.episode_stats import EpisodeStatsMixin
 from pgmt.envs.ground import GroundGrid
 from pgmt.envs.layout import g1_layout
 from pgmt.envs.recovery import RecoveryPool, RecoverySchedule
 from pgmt.envs.reference import ReferenceReader
 from pgmt.envs.rewards import RewardManager
+from pgmt.envs.segments import Readouts, SegmentedStepMixin
 from pgmt.envs.state import TrackingState
 from pgmt.selection import is_mask, put, rows, take
 from pgmt.sim.base import concrete_device
 
 TERRAIN_FAMILIES = ("flat", "slopes", "stairs", "boxes", "rough")
 _NO_SPEC = -1
-# root entries step_mdp drops (TorchRL: "next", the done keys, the reward, the reset flag)
-END_CAUSES = (*tm.FAILURE_TESTS, "nonfinite", "timeout", "clip_end")
-"""what ends an episode, as logged in ``episode/end/<cause>`` (share of the finished episodes;
-a tracking failure counts each test that held at its end, so the shares may sum above 1)"""
-_STEP_MDP_EXCLUDED = frozenset(("next", "done", "terminated", "truncated", "reward", "_reset"))
-_READOUTS = ("qpos", "qvel", "body_pos_w", "body_quat_w", "body_lin_vel_w", "body_ang_vel_w",
-             "foot_contact_force_w")  # fmt: skip
 
 
-class _Readouts:
-    """The simulator read-outs of one state as plain attributes (the names of `BatchedSim`),
-    read eagerly: what the ``torch.compile``-d parts of a step get instead of the sim, so that
-    they trace no simulator code. ``contact``: also ``body_contact_force_w`` (else None)."""
-
-    def __init__(self, sim, contact: bool) -> None:
-        for name in _READOUTS:
-            setattr(self, name, getattr(sim, name))
-        self.body_contact_force_w = sim.body_contact_force_w if contact else None
-
-
-class TrackingEnv(EnvBase):
+class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, EnvBase):
     """Batched G1 motion tracking over ``pgmt.sim`` (either backend), stage 1 or 2.
 
     Args:
@@ -278,75 +261,6 @@ class TrackingEnv(EnvBase):
         else:
             super().__setattr__(name, value)
 
-    def _step_and_maybe_reset(
-        self, tensordict: TensorDictBase
-    ) -> tuple[TensorDictBase, TensorDictBase]:
-        """TorchRL's ``step`` + native auto-reset + ``step_mdp`` for this env's fixed keys,
-        without TorchRL's generic key-tree walks (same tensordicts; ~0.3 ms less per step at 64
-        worlds on the CPU). Anything unusual (another tensordict type or device, a partial
-        step ``_step``, a preset ``next``, an ``is_init`` key, post-step hooks, type checks)
-        takes `EnvBase`'s own path."""
-        keys = tensordict.keys()
-        if (
-            type(tensordict) is not TensorDict
-            or tensordict.device != self.device
-            or tensordict.batch_size != self.batch_size
-            or "obs" not in keys
-            or "next" in keys
-            or "_step" in keys
-            or "is_init" in keys
-            or self._post_step_mdp_hooks is not None
-            or self.run_type_checks
-        ):
-            return super()._step_and_maybe_reset(tensordict)
-        # EnvBase.step: _step's output has the specs' shapes and every done key already, so
-        # _step_proc_data would change nothing
-        next_td = self._step(tensordict)
-        tensordict._set_str("next", next_td, validated=True, inplace=False)
-        reset_obs = self._native_autoreset_set_invalid_next_observation(tensordict)
-        # step_mdp: the root's entries but next, done keys, reward, _reset; then next's
-        # observations (here: the reset observations) and zeroed done flags
-        out = tensordict.empty()
-        for key, value in tensordict.items():
-            if key in _STEP_MDP_EXCLUDED:
-                continue
-            if key == "obs":
-                value = value.copy()
-                for obs_key, obs in reset_obs.items():
-                    value._set_str(obs_key[1], obs, validated=True, inplace=False)
-            elif isinstance(value, TensorDictBase):
-                value = value.copy()
-            out._set_str(key, value, validated=True, inplace=False)
-        for key in ("done", "terminated", "truncated"):
-            out._set_str(key, torch.zeros_like(next_td.get(key)), validated=True, inplace=False)
-        return tensordict, out
-
-    def _native_autoreset_set_invalid_next_observation(self, tensordict: TensorDictBase) -> dict:
-        """TorchRL's hook (same values): the ``next`` observations for the root, and NaN in
-        ``next`` in the rows of done envs. On the CPU a step in which no env is done skips the
-        masking (the ``next`` observations would come out unchanged), and otherwise ``next``
-        gets a copy with the done rows filled (TorchRL: a copy for the root and a ``where``
-        pass over every element); a sync-free env runs TorchRL's own."""
-        if self.sync_free:
-            return super()._native_autoreset_set_invalid_next_observation(tensordict)
-        next_td = tensordict.get("next")
-        done = None
-        for key in self.done_keys:
-            value = next_td.get(key)
-            done = value if done is None else done | value
-        if done is None:
-            return {}
-        ids = done.reshape(done.shape[0], -1).any(-1).nonzero().squeeze(-1)
-        out = {}  # the root gets the tensors themselves (fresh each step, never written in place)
-        for key in self._observation_keys_step_mdp:
-            obs = next_td.get(key, None)
-            if isinstance(obs, Tensor):
-                out[key] = obs
-                if ids.numel():
-                    fill = math.nan if obs.is_floating_point() else 0
-                    next_td.set(key, obs.clone().index_fill_(0, ids, fill))
-        return out
-
     # ---- specs ---------------------------------------------------------------------------------
     def _make_specs(self) -> None:
         n, k, dev = self.cfg.num_envs, self.num_future, self.device
@@ -483,47 +397,6 @@ class TrackingEnv(EnvBase):
             out._set_str(key, value, validated=True, inplace=False)  # shapes of the specs
         return out
 
-    # ---- torch.compile of the step's tensor work (EnvConfig.compile) -------------------------
-    def _post_traced(self, action: Tensor, sim: _Readouts) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-        """What the compiled "post" part computes: `_post_physics` without the state."""
-        return self._post_physics(action, sim)[:4]
-
-    def _observe_traced(self, reset_mask: Tensor, sim: _Readouts) -> dict[str, Tensor]:
-        """What the compiled "observe" part computes: state read and observations."""
-        return self._observations(self._read_state(sim=sim), reset_mask, sim=sim)
-
-    def _compile_parts(self) -> dict:
-        """``torch.compile`` (inductor, static shapes) of `_post_physics` and `_observations`
-        with their state read, and on the mask path (one shape) of the actuator delay and push
-        draws, the record of finished episodes, the episode start and finish. The simulator's
-        own work and the generator draws stay outside. Inductor's own CUDA graphs stay off: the
-        env captures the compiled kernels in its segment graphs."""
-        opts = dict(backend="inductor", dynamic=False, options={"triton.cudagraphs": False})
-        return {"pre": torch.compile(self._pre_traced, **opts),
-                "post": torch.compile(self._post_traced, **opts),
-                "record": torch.compile(self._record_from_uniforms, **opts),
-                "start": torch.compile(self._start_from_uniforms, **opts),
-                "finish": torch.compile(self._finish_from, **opts),
-                "observe": torch.compile(self._observe_traced, **opts)}  # fmt: skip
-
-    def _compiled_part(self, name: str):
-        if self._compiled is None:  # compiled lazily: the first call traces and compiles
-            self._compiled = self._compile_parts()
-        return self._compiled[name]
-
-    def _post_outputs(self, action: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-        """`_post_physics`'s reward, terminated, truncated, done; compiled with ``cfg.compile``."""
-        if not self.cfg.compile:
-            return self._post_physics(action)[:4]
-        return self._compiled_part("post")(action, _Readouts(self.sim, contact=True))
-
-    def _observe_outputs(self, reset_mask: Tensor) -> dict[str, Tensor]:
-        """The observations of the current state (envs in ``reset_mask [N]`` just reset: their
-        history is filled); compiled with ``cfg.compile``."""
-        if not self.cfg.compile:
-            return self._observations(self._read_state(), reset_sel=reset_mask)
-        return self._compiled_part("observe")(reset_mask, _Readouts(self.sim, contact=False))
-
     def _safe_action(self, action: Tensor) -> Tensor:
         """``action [N, 29]`` clipped to ``±cfg.action_clip``, with the rows holding a
         non-finite value replaced by 0 (the default pose) and marked to end this step."""
@@ -560,7 +433,7 @@ class TrackingEnv(EnvBase):
         return targets, *self._push_draws(self.step_count + 1)
 
     def _post_physics(
-        self, action: Tensor, sim: _Readouts | None = None
+        self, action: Tensor, sim: Readouts | None = None
     ) -> tuple[Tensor, Tensor, Tensor, Tensor, TrackingState]:
         """After the physics: rewards ``[N, G]``, terminated/truncated/done ``[N]``, the state
         (``sim``: the read-outs, else ``self.sim``'s)."""
@@ -600,121 +473,6 @@ class TrackingEnv(EnvBase):
         self._carry(state)
         return reward, terminated, truncated, done, state
 
-    # ---- the sync-free step: three segments around the physics and the sim reset ------------
-    def _io_buffers(self) -> dict[str, Tensor]:
-        """Fixed tensors the segments read and write (the CUDA graphs' inputs and outputs)."""
-        n, dev = self.cfg.num_envs, self.device
-        f32, b = dict(dtype=torch.float32, device=dev), dict(dtype=torch.bool, device=dev)
-        io = {
-            "action": torch.zeros(n, robot.NUM_JOINTS, **f32),
-            "targets": torch.zeros(n, robot.NUM_JOINTS, **f32),
-            "reward": torch.zeros(n, len(self.reward_groups), **f32),
-            "terminated": torch.zeros(n, **b), "truncated": torch.zeros(n, **b),
-            "done": torch.zeros(n, **b),
-            "reset_qpos": torch.zeros(n, 36, **f32), "reset_qvel": torch.zeros(n, 35, **f32),
-        }  # fmt: skip
-        for key, spec in self.observation_spec["obs"].items():
-            io[f"obs.{key}"] = torch.zeros(spec.shape, dtype=spec.dtype, device=dev)
-        return io
-
-    def _segment_pre(self) -> None:
-        io = self._io
-        io["action"].copy_(self._safe_action(io["action"]))
-        if not self.cfg.compile:
-            io["targets"].copy_(self._pre_physics(io["action"]))
-            return
-        targets, push, dv = self._compiled_part("pre")(io["action"])
-        if push is not None:
-            self._apply_push(push, dv)
-        io["targets"].copy_(targets)
-
-    def _segment_post(self) -> None:
-        io = self._io
-        reward, terminated, truncated, done = self._post_outputs(io["action"])
-        self._record_finished(done, terminated, truncated)
-        qpos, qvel = self._start_episodes(done)
-        for key, value in (("reward", reward), ("terminated", terminated),
-                           ("truncated", truncated), ("done", done), ("reset_qpos", qpos),
-                           ("reset_qvel", qvel)):  # fmt: skip
-            io[key].copy_(value)
-
-    def _segment_observe(self) -> None:
-        io = self._io
-        self._finish_episodes(io["done"])
-        obs = self._observe_outputs(io["done"])
-        for key, value in obs.items():
-            io[f"obs.{key}"].copy_(value)
-
-    def _step_sync_free(self, action: Tensor) -> TensorDict:
-        """Masks over all envs, no host read. With ``cfg.cuda_graphs`` on CUDA the segments are
-        captured at the first step (run eagerly that once) and replayed after."""
-        io = self._io
-        io["action"].copy_(action)
-        graphs = self._graphs
-        capture = graphs is None and self.cfg.cuda_graphs and self.device.type == "cuda"
-        if capture:  # the first step runs eagerly on a side stream, as capture requires
-            side = torch.cuda.Stream(self.device)
-            side.wait_stream(torch.cuda.current_stream(self.device))
-            with torch.cuda.stream(side):
-                self._run_segments(None)
-            torch.cuda.current_stream(self.device).wait_stream(side)
-        else:
-            self._run_segments(graphs)
-        out = TensorDict(
-            {
-                "obs": TensorDict({k[4:]: v.clone() for k, v in io.items() if k[:4] == "obs."},
-                                  batch_size=io["done"].shape, device=self.device),
-                "reward": io["reward"].clone(),
-                "done": io["done"].unsqueeze(-1).clone(),
-                "terminated": io["terminated"].unsqueeze(-1).clone(),
-                "truncated": io["truncated"].unsqueeze(-1).clone(),
-            },
-            batch_size=io["done"].shape, device=self.device,
-        )  # fmt: skip
-        if capture:
-            self._graphs = self._capture_segments()
-            # the eager step's freed blocks stay cached for the side stream, which never runs
-            # again: give them back once, or they sit in torch's cache for the whole run
-            torch.cuda.empty_cache()
-        return out
-
-    def _run_segments(self, graphs: dict | None) -> None:
-        io = self._io
-        run = (lambda name: graphs[name].replay()) if graphs else (
-            lambda name: getattr(self, f"_segment_{name}")()
-        )  # fmt: skip
-        run("pre")
-        self.sim.step(io["targets"])
-        run("post")
-        self.sim.reset(io["done"], io["reset_qpos"], io["reset_qvel"])
-        run("observe")
-
-    def _capture_segments(self) -> dict:
-        """One CUDA graph per segment, sharing a memory pool; the env's random generators are
-        registered so that every replay draws fresh numbers."""
-        generators = [self._gen]
-        if self.curriculum is not None:
-            generators.append(self.curriculum.generator)
-        pool = torch.cuda.graph_pool_handle()
-        graphs = {}
-        torch.cuda.synchronize(self.device)
-        for name in ("pre", "post", "observe"):
-            graph = torch.cuda.CUDAGraph()
-            register = getattr(graph, "register_generator_state", None)
-            if register is None:
-                raise RuntimeError(
-                    "EnvConfig.cuda_graphs needs torch.cuda.CUDAGraph.register_generator_state "
-                    f"(torch >= 2.5); this torch is {torch.__version__}: set env.cuda_graphs=false"
-                )
-            for gen in generators:
-                register(gen)
-            self.sim.clear_readouts()  # read-outs are recomputed inside the graph
-            with torch.cuda.graph(graph, pool=pool):
-                getattr(self, f"_segment_{name}")()
-            graphs[name] = graph
-        self.sim.clear_readouts()
-        return graphs
-
     # ---- reading the world -----------------------------------------------------------------
     def _frames(self) -> Tensor:
         """[N] current motion frame (long when the control and motion rates agree)."""
@@ -726,7 +484,7 @@ class TrackingEnv(EnvBase):
         )
 
     def _read_state(
-        self, action: Tensor | None = None, sim: _Readouts | None = None
+        self, action: Tensor | None = None, sim: Readouts | None = None
     ) -> TrackingState:
         """This step's `TrackingState`. With ``action`` (the reward read) it has the bodies'
         contact forces; without (a read for observations only) ``body_contact_force_w`` is None:
@@ -849,7 +607,7 @@ class TrackingEnv(EnvBase):
         state: TrackingState,
         reset_sel: Tensor | None,
         push_history: bool = True,
-        sim: _Readouts | None = None,
+        sim: Readouts | None = None,
     ) -> dict[str, Tensor]:
         n = self.cfg.num_envs
         sim = self.sim if sim is None else sim
@@ -900,56 +658,6 @@ class TrackingEnv(EnvBase):
         return obs
 
     # ---- episode bookkeeping ---------------------------------------------------------------
-    def _zero_stats(self) -> dict[str, Tensor]:
-        z = lambda *s: torch.zeros(*s, device=self.device)  # noqa: E731
-        return {"count": z(()), "length": z(()), "timeouts": z(()), "failures": z(()),
-                "returns": z(len(self.reward_groups)), "starts": z(()), "recovery_starts": z(()),
-                "level": z(()), "nonfinite": z(()), "clipped": z(()), "actions": z(()),
-                "ends": z(len(tm.FAILURE_TESTS) + 1), "terms": z(len(self.rewards.active_terms)),
-                "term_steps": z(())}  # fmt: skip
-
-    def _record_finished(self, done: Tensor, terminated: Tensor, truncated: Tensor) -> None:
-        """Statistics, recovery schedule and curriculum of the episodes that end where
-        ``done [N]`` (compiled with ``cfg.compile`` on the mask path)."""
-        u_tile = None  # the mask path's curriculum uniforms: level reroll, column
-        if self.curriculum is not None and self.sync_free:
-            u_tile = torch.rand(done.shape[0], 2, generator=self.curriculum.generator,
-                                device=self.device)  # fmt: skip
-        if self.cfg.compile and self.sync_free:
-            self._compiled_part("record")(done, terminated, truncated, u_tile)
-        else:
-            self._record_from_uniforms(done, terminated, truncated, u_tile)
-
-    def _record_from_uniforms(
-        self, done: Tensor, terminated: Tensor, truncated: Tensor, u_tile: Tensor | None
-    ) -> None:
-        """`_record_finished` given the curriculum's uniforms ``u_tile [N, 2]`` (mask path)."""
-        d = done.to(torch.float32)
-        s = self._stats
-        s["count"] += d.sum()
-        s["length"] += (self.step_count.to(torch.float32) * d).sum()
-        timeout = truncated & (self.step_count >= self.horizon_steps)
-        s["timeouts"] += (timeout & done).sum()
-        s["ends"][3] += (truncated & ~timeout & done).sum()  # the clip ended first
-        s["failures"] += terminated.sum()
-        s["nonfinite"] += (self._nonfinite & done).sum()
-        s["returns"] += (self.episode_return * d.unsqueeze(-1)).sum(0)
-        s["level"] += (self.level.to(torch.float32) * d).sum()
-        # recovery schedule: survival = 1 for episodes that ended without a tracking failure
-        # (time-out or clip end), else the share of the horizon they lasted
-        frac = self.step_count.to(torch.float32) / self.horizon_steps
-        self.recovery.update(torch.where(terminated, frac, torch.ones_like(frac)), done)
-        trainable = done & (self._spec_episode == 0)  # spec episodes move no curriculum
-        # the terrain level rises only for an episode that reached the horizon: a clip that
-        # ended first says nothing of the terrain (short clips saturated the levels)
-        if self.curriculum is not None:
-            if self.sync_free:
-                self.curriculum.update(trainable, timeout, terminated, u=u_tile)
-            else:
-                ids = trainable.nonzero().squeeze(-1)
-                if ids.numel():
-                    self.curriculum.update(ids, timeout[ids], terminated[ids])
-
     def _reset_envs(self, mask: Tensor) -> Tensor:
         """Start new episodes in the envs where ``mask [N]`` is set; returns the selection.
 
@@ -1122,12 +830,12 @@ class TrackingEnv(EnvBase):
         """Per-episode buffers of selection ``sel`` after the sim reset them (compiled with
         ``cfg.compile`` on the mask path)."""
         if self.cfg.compile and is_mask(sel):
-            self._compiled_part("finish")(sel, _Readouts(self.sim, contact=False))
+            self._compiled_part("finish")(sel, Readouts(self.sim, contact=False))
         else:
             self._finish_from(sel, self.sim)
 
     def _finish_from(self, sel: Tensor, sim) -> None:
-        """`_finish_episodes` with the sim's read-outs ``sim`` (the sim, or `_Readouts`)."""
+        """`_finish_episodes` with the sim's read-outs ``sim`` (the sim, or `Readouts`)."""
         if self.sync_free:  # (its segments run as separate CUDA graphs: read again)
             ref = self.reference.read_frame(take(self.clip_id, sel), take(self.start_frame, sel))
         else:  # the frames _start_episodes just read for the same selection
@@ -1146,50 +854,6 @@ class TrackingEnv(EnvBase):
         put(self.prev_contact, sel, ref.contacts.bool())
 
     # ---- diagnostics and checkpoints -------------------------------------------------------
-    def episode_stats(self) -> dict[str, float]:
-        """Statistics of the episodes finished since the last call (names of docs/interfaces.md)."""
-        s = {k: v.detach().to("cpu", copy=True) for k, v in self._stats.items()}
-        for v in self._stats.values():
-            v.zero_()
-        c = float(s["count"])
-        out: dict[str, float] = {}
-        if c > 0:
-            out["episode/length_mean"] = float(s["length"]) / c
-            out["episode/timeout_rate"] = float(s["timeouts"]) / c
-            out["episode/failure_rate"] = float(s["failures"]) / c
-            for g, name in enumerate(self.reward_groups):
-                out[f"episode/return/{name}"] = float(s["returns"][g]) / c
-        else:  # the same keys either way (distributed ranks average them key by key)
-            out["episode/length_mean"] = math.nan
-            out["episode/timeout_rate"] = math.nan
-            out["episode/failure_rate"] = math.nan
-            for name in self.reward_groups:
-                out[f"episode/return/{name}"] = math.nan
-        ends = dict(zip(END_CAUSES, [*s["ends"][:3].tolist(), float(s["nonfinite"]),
-                                     float(s["timeouts"]), float(s["ends"][3])], strict=True))  # fmt: skip
-        for cause, n in ends.items():
-            out[f"episode/end/{cause}"] = n / c if c > 0 else math.nan
-        steps = float(s["term_steps"])
-        for i, term in enumerate(self.rewards.active_terms):
-            out[f"reward/{term}"] = float(s["terms"][i]) / steps if steps else math.nan
-        out["episode/count"] = c
-        out["env/nonfinite_worlds"] = float(s["nonfinite"])
-        actions = float(s["actions"])
-        out["env/clipped_action_fraction"] = float(s["clipped"]) / actions if actions else 0.0
-        if self.curriculum is not None and hasattr(self.curriculum, "stats"):
-            cs = self.curriculum.stats()
-            out["curriculum/terrain_level_mean"] = float(
-                cs.get("terrain_level_mean", float(self.level.float().mean()))
-            )
-        else:
-            out["curriculum/terrain_level_mean"] = float(self.level.float().mean())
-        starts = float(s["starts"])
-        out["curriculum/recovery_fraction"] = (
-            float(s["recovery_starts"]) / starts if starts else 0.0
-        )
-        out["curriculum/recovery_probability"] = float(self.recovery.fraction)
-        return out
-
     def state_dict(self, *args, **kwargs) -> dict:  # type: ignore[override]
         """Curriculum, sampler and recovery schedule state (for checkpoints)."""
         out = {"recovery": self.recovery.state_dict(), "episode_index": self.episode_index.cpu()}
