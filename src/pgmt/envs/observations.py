@@ -75,6 +75,23 @@ def proprio(
     return out
 
 
+def proprio_part_vector(per_part: dict[str, float]) -> Tensor:
+    """``[96]``: each named part of o_t (`PROPRIO_SLICES`) filled with its value, 0 elsewhere
+    (per-element scales of the observation noise, say)."""
+    out = torch.zeros(PROPRIO_DIM)
+    for part, value in per_part.items():
+        if part not in PROPRIO_SLICES:
+            raise ValueError(f"{part!r} is no part of the proprioception: {list(PROPRIO_SLICES)}")
+        out[PROPRIO_SLICES[part]] = value
+    return out
+
+
+def on_proprio_part(part: str, values: Tensor) -> Tensor:
+    """``values [M, width of part]`` placed on ``part`` of a ``[M, 96]`` vector of zeros."""
+    sl = PROPRIO_SLICES[part]
+    return torch.nn.functional.pad(values, (sl.start, PROPRIO_DIM - sl.stop))
+
+
 def reference_frames(
     ref_joint_pos_rel: Tensor, ref_joint_vel: Tensor, corrected_vel_xy_h: Tensor
 ) -> Tensor:

@@ -123,11 +123,7 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
             [list(robot.BODY_NAMES).index(b) for b in cfg.randomization.com_bodies],
             dtype=torch.long, device=device,
         )  # fmt: skip
-        rz = cfg.randomization.obs_noise
-        self._noise_scale = torch.cat([
-            torch.full((6,), rz["anchor_ori"]), torch.full((3,), rz["ang_vel"]),
-            torch.full((29,), rz["joint_pos"]), torch.full((29,), rz["joint_vel"]),
-        ]).to(device)  # fmt: skip
+        self._noise_scale = ob.proprio_part_vector(cfg.randomization.obs_noise).to(device)  # [96]
 
         # terrain (stage 2) -------------------------------------------------------------------
         self.terrain = terrain
@@ -235,7 +231,7 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
         self._action_bad = torch.zeros(n, dtype=torch.bool, device=device)  # this step's action
         self._obs_bad = torch.zeros(n, dtype=torch.bool, device=device)  # the last observation
         self._nonfinite = torch.zeros(n, dtype=torch.bool, device=device)  # ended non-finite
-        self._bias67 = torch.zeros(n, 67, **f32)  # encoder bias placed on the joint_pos part
+        self._proprio_bias = torch.zeros(n, ob.PROPRIO_DIM, **f32)  # the encoder bias, on joint_pos
         self._episode_block = torch.zeros(n, len(TERRAIN_FAMILIES) + 3, **f32)
         self.history = ob.HistoryBuffer(n, cfg.history_len, ob.PROPRIO_DIM, device)
         self.episode_return = torch.zeros(n, len(self.reward_groups), **f32)
@@ -613,16 +609,11 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
         sim = self.sim if sim is None else sim
         rot = R.quat_to_matrix(state.anchor_quat_w)  # [N, 3, 3]
         anchor_ori = ob.anchor_ori_6d_from_matrices(rot, self._ref.root_rot_w)
-        o_clean = torch.cat(
-            (anchor_ori, sim.qvel[:, 3:6], state.joint_pos - self._default_q, state.joint_vel),
-            dim=-1,
-        )  # [N, 67]: everything but the previous action
-        if self.cfg.randomization.enabled:
+        proprio = ob.proprio(anchor_ori, sim.qvel[:, 3:6], state.joint_pos - self._default_q,
+                             state.joint_vel, self.prev_action)  # [N, 96]  # fmt: skip
+        if self.cfg.randomization.enabled:  # the noise scale is 0 on the previous action
             noise = rnd.observation_noise(self.episode_seed, self.step_count, self._noise_scale)
-            o_noisy = o_clean + noise + self._bias67
-        else:
-            o_noisy = o_clean
-        proprio = torch.cat((o_noisy, self.prev_action), dim=-1)  # [N, 96]
+            proprio = proprio + noise + self._proprio_bias
         obs_bad = ~torch.isfinite(proprio).all(-1)
         proprio = torch.nan_to_num(proprio, nan=0.0, posinf=0.0, neginf=0.0)  # history stays clean
         if reset_sel is not None and is_mask(reset_sel):
@@ -770,7 +761,7 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
                              self.dt)  # fmt: skip
         put(self.action_delay, sel, d.action_delay.clamp(0, self.action_ring.shape[1] - 1))
         put(self.encoder_bias, sel, d.encoder_bias)
-        put(self._bias67, sel, torch.nn.functional.pad(d.encoder_bias, (9, 29)))  # [·, 67]
+        put(self._proprio_bias, sel, ob.on_proprio_part("joint_pos", d.encoder_bias))
         put(self.push_interval, sel, d.push_interval)
         if rz.enabled:
             put(self.friction, sel, d.friction)
