@@ -46,7 +46,22 @@ REFERENCE_SLICES: dict[str, slice] = {
     "corrected_vel": slice(58, 61),
 }
 REFERENCE_DIM = 61
-ELEVATION_SHAPE = (21, 21)
+
+
+def observation_shapes(
+    history_len: int, num_future: int, priv_dim: int, map_size: int | None = None
+) -> dict[str, tuple[int, ...]]:
+    """Per-env shapes of the ``("obs", name)`` entries (the env's specs and what an exported
+    policy reads): ``elevation [S, S]`` only with a ``map_size`` S (stage 2)."""
+    shapes = {
+        "proprio": (PROPRIO_DIM,),
+        "history": (history_len, PROPRIO_DIM),
+        "reference": (num_future, REFERENCE_DIM),
+        "privileged": (priv_dim,),
+    }
+    if map_size is not None:
+        shapes["elevation"] = (map_size, map_size)
+    return shapes
 
 
 def anchor_ori_6d(anchor_quat_w: Tensor, ref_anchor_quat_w: Tensor) -> Tensor:

@@ -150,6 +150,12 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
                 from pgmt.terrain.elevation import ElevationMap
 
                 self.elevation = ElevationMap(terrain, ElevationConfig(), n, device, seed=cfg.seed)
+        self._map_size = None  # elevation map cells per side (stage 2; flat: the default map)
+        if self.inject:
+            from pgmt.terrain.config import ElevationConfig
+
+            self._map_size = (self.elevation.cfg.size if self.elevation is not None
+                              else ElevationConfig().size)  # fmt: skip
         self._compat_table = None
         if self.curriculum is not None and hasattr(self.curriculum, "max_level_table"):
             self._compat_table = self.curriculum.max_level_table(motions.tag_names)  # [T, F]
@@ -259,15 +265,10 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
 
     # ---- specs ---------------------------------------------------------------------------------
     def _make_specs(self) -> None:
-        n, k, dev = self.cfg.num_envs, self.num_future, self.device
-        obs = {
-            "proprio": Unbounded(shape=(n, ob.PROPRIO_DIM), device=dev),
-            "history": Unbounded(shape=(n, self.cfg.history_len, ob.PROPRIO_DIM), device=dev),
-            "reference": Unbounded(shape=(n, k, ob.REFERENCE_DIM), device=dev),
-            "privileged": Unbounded(shape=(n, self._priv["dim"]), device=dev),
-        }
-        if self.inject:
-            obs["elevation"] = Unbounded(shape=(n, *ob.ELEVATION_SHAPE), device=dev)
+        n, dev = self.cfg.num_envs, self.device
+        shapes = ob.observation_shapes(self.cfg.history_len, self.num_future, self._priv["dim"],
+                                       self._map_size)  # fmt: skip
+        obs = {key: Unbounded(shape=(n, *shape), device=dev) for key, shape in shapes.items()}
         self.observation_spec = Composite(
             obs=Composite(obs, shape=(n,), device=dev), shape=(n,), device=dev
         )
@@ -634,7 +635,8 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
                 yaw = R.yaw_from_quat(state.anchor_quat_w)
                 obs["elevation"] = self.elevation.sample(state.anchor_pos_w, yaw)
             else:
-                obs["elevation"] = torch.zeros(n, *ob.ELEVATION_SHAPE, device=self.device)
+                obs["elevation"] = torch.zeros(n, self._map_size, self._map_size,
+                                               device=self.device)  # fmt: skip
         # the policy never sees a non-finite value; the world ends at its next step
         for key in ("reference", "privileged", "elevation"):
             if key in obs:
