@@ -23,6 +23,7 @@ from pgmt.runconfig import (
     parse,
     parse_saved,
     pretrain_key,
+    refuse_copied_keys,
 )
 from pgmt.stages import run
 
@@ -78,6 +79,20 @@ def test_unknown_keys_and_values_fail_with_a_clear_message():
         _compose(["task=eval"])
     with pytest.raises(ConfigError, match="matmul_precision='medium'.*'highest', 'high'"):
         _compose(["matmul_precision=medium"])
+
+
+def test_keys_the_run_fills_from_others_are_refused_on_the_command_line(tmp_path):
+    refuse_copied_keys(_compose(["num_envs=8", "env.decimation=2", "seed=3"]))  # the sources
+    for key, source in (("sim.decimation=2", "env.decimation"), ("env.num_envs=8", "num_envs"),
+                        ("trainer.max_iterations=5", "iterations")):  # fmt: skip
+        with pytest.raises(ConfigError, match=rf"{key.split('=')[0]}=.*set {source}"):
+            refuse_copied_keys(_compose([key]))
+    out = subprocess.run(
+        [sys.executable, "-m", "pgmt.run", "train=smoke", "sim.decimation=2",
+         f"hydra.run.dir={tmp_path}"], capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert out.returncode != 0 and "set env.decimation instead" in out.stderr
+    assert not (tmp_path / "metrics.jsonl").exists()
 
 
 def test_cuda_alloc_conf_is_set_before_cuda_starts_unless_the_environment_sets_it(monkeypatch):

@@ -16,13 +16,14 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from pgmt.runconfig import conf_dir, parse
+from pgmt.runconfig import conf_dir, parse, refuse_copied_keys
 from pgmt.stages import run
 
 
 @hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
 def main(hydra_cfg: DictConfig) -> None:
     cfg = parse(OmegaConf.to_container(hydra_cfg, resolve=True))
+    refuse_copied_keys(cfg)
     summary = run(cfg, Path(HydraConfig.get().runtime.output_dir))
     for key, value in summary.items():
         print(f"{key}: {value}")

@@ -137,6 +137,32 @@ def parse(mapping: Mapping[str, Any]) -> RunConfig:
     return from_mapping(RunConfig, data)
 
 
+COPIED_KEYS: dict[str, str] = {
+    "sim.backend": "backend", "sim.device": "device", "sim.num_worlds": "num_envs",
+    "sim.decimation": "env.decimation", "env.num_envs": "num_envs", "env.backend": "backend",
+    "env.device": "device", "env.seed": "seed", "env.stage": "stage", "trainer.seed": "seed",
+    "trainer.stage": "stage", "trainer.max_iterations": "iterations.pretrain/inject",
+}  # fmt: skip
+"""Keys of the subpackage configs that a run fills from another key before anything reads
+them -> that key. Set on the command line they would have no effect, so they are refused."""
+
+
+def refuse_copied_keys(cfg: RunConfig) -> None:
+    """A `ConfigError` naming each `COPIED_KEYS` entry whose value differs from its default
+    (it was set, and would be overwritten), and the key to set instead."""
+    defaults, set_here = RunConfig(), []
+    for dotted, source in COPIED_KEYS.items():
+        section, leaf = dotted.split(".")
+        value = getattr(getattr(cfg, section), leaf)
+        if value != getattr(getattr(defaults, section), leaf):
+            set_here.append(f"{dotted}={value!r} (set {source} instead)")
+    if set_here:
+        raise ConfigError(
+            f"{'; '.join(set_here)}: the run copies these from the keys named, so the value "
+            "given would have no effect"
+        )
+
+
 RETIRED_KEYS: dict[str, str] = {
     "trainer.cuda_graph_policy": "2026-12-12: TorchRL's policy CUDA graph failed its GPU check",
     "curriculum.spawn_offset_m": "2026-12-21: episodes are placed by env.placement",

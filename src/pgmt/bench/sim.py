@@ -17,6 +17,7 @@ import time
 import mujoco
 import torch
 
+from pgmt import robot
 from pgmt.sim import BACKENDS, build_scene, default_state, make_sim
 
 
@@ -26,7 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=200, help="timed control steps")
     parser.add_argument("--warmup", type=int, default=5, help="untimed control steps first")
     parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
-    parser.add_argument("--decimation", type=int, default=4)
+    parser.add_argument("--decimation", type=int, default=robot.CONTROL_DECIMATION,
+                        help="physics steps per control step")  # fmt: skip
     parser.add_argument("--nthread", type=int, default=0, help="mujoco: threads (0: all cores)")
     parser.add_argument("--nconmax", type=int, default=48, help="mjwarp: contacts per world")
     parser.add_argument("--njmax", type=int, default=192, help="mjwarp: constraints per world")

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from pgmt import robot
 from pgmt.envs.placement import PlacementConfig
 
 STAGES = ("pretrain", "inject")
@@ -215,8 +216,9 @@ class EnvConfig:
     """Simulator backend: ``mujoco`` or ``mjwarp``."""
     device: str = "cpu"
     """Torch device of the simulator and every env tensor."""
-    decimation: int = 4
-    """Physics substeps per control step."""
+    decimation: int = robot.CONTROL_DECIMATION
+    """Physics substeps per control step (the run's one source: the sim and the recovery pool
+    take it from here)."""
     num_future: int = 5
     """K future reference frames at offsets 2^k − 1 (k < K): 0, 1, 3, 7, 15 frames (0–0.3 s)."""
     history_len: int = 10

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from pgmt import robot
 from pgmt import rotations as R
 from pgmt.envs.config import RecoveryConfig
 
@@ -145,7 +146,7 @@ def build_recovery_pool(
     gain_scale: tuple[float, float] = (0.0, 0.3),
     nthread: int = 0,
     terrain=None,
-    decimation: int = 4,
+    decimation: int = robot.CONTROL_DECIMATION,
 ) -> RecoveryPool:
     """Simulate collapses on the CPU backend and keep the fallen end states.
 
@@ -156,7 +157,6 @@ def build_recovery_pool(
     turn, on the ground there, and the pool keeps each state where it lay, with its tile.
     ``decimation``: physics substeps per control step (the env's).
     """
-    from pgmt import robot
     from pgmt.sim import build_scene, make_sim
 
     sim = make_sim("mujoco", build_scene(terrain), num_worlds, decimation=decimation,

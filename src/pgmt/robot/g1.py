@@ -250,6 +250,9 @@ DEFAULT_JOINT_POS: np.ndarray = np.array(
     [_DEFAULT_POSE_NONZERO.get(n, 0.0) for n in JOINT_NAMES], dtype=np.float64
 )
 
+CONTROL_DECIMATION: int = 4
+"""physics steps of the MJCF's 0.005-s timestep per control step: the policy acts at 50 Hz"""
+
 #: Pelvis height (m, world z) of the robot standing in DEFAULT_JOINT_POS on flat ground (z = 0):
 #: measured with C MuJoCo after 5 s of the position servos holding the pose (gravity feed-forward
 #: plus a small ankle/hip balance feedback), see tests/test_robot_standing.py; it equals the

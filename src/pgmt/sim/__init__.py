@@ -9,6 +9,7 @@ from __future__ import annotations
 import mujoco
 import torch
 
+from pgmt import robot
 from pgmt.sim.base import BatchedSim
 from pgmt.sim.config import BACKENDS, SimConfig
 from pgmt.sim.scene import BODY_FORCE_SENSOR_PREFIX, FOOT_FORCE_SENSOR_NAMES, build_scene
@@ -32,7 +33,7 @@ def make_sim(
     model: mujoco.MjModel,
     num_worlds: int,
     device: str | torch.device = "cpu",
-    decimation: int = 4,
+    decimation: int = robot.CONTROL_DECIMATION,
     **opts,
 ) -> BatchedSim:
     """Build ``num_worlds`` worlds of ``model`` on ``backend``.

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from pgmt import robot
+
 BACKENDS: tuple[str, ...] = ("mujoco", "mjwarp")
 
 
@@ -24,7 +26,7 @@ class SimConfig:
     device: str = "cpu"
     """Torch device of all tensors in and out: ``"cpu"`` or ``"cuda"`` (mjwarp only)."""
 
-    decimation: int = 4
+    decimation: int = robot.CONTROL_DECIMATION
     """Physics substeps per `BatchedSim.step` call (control dt = decimation x physics dt)."""
 
     nthread: int = 0

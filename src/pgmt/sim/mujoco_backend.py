@@ -28,8 +28,8 @@ class MujocoSim(BatchedSim):
         self,
         model: mujoco.MjModel,
         num_worlds: int,
-        device: str | torch.device = "cpu",
-        decimation: int = 4,
+        device: str | torch.device,
+        decimation: int,
         nthread: int = 0,
     ):
         if torch.device(device).type != "cpu":
