@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from pgmt.config import ConfigError, from_mapping, to_mapping
-from pgmt.envs.config import EnvConfig
+from pgmt.envs.config import STAGES, EnvConfig
 from pgmt.eval.config import EvalConfig
 from pgmt.models.config import PolicyConfig
 from pgmt.motion.config import MotionConfig, SamplerConfig
@@ -24,7 +24,6 @@ from pgmt.sim.config import SimConfig
 from pgmt.terrain.config import CurriculumConfig, ElevationConfig, TerrainConfig
 
 TASKS = ("train", "eval")
-STAGES = ("pretrain", "inject")
 MATMUL_PRECISIONS = ("highest", "high")
 
 

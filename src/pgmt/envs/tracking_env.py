@@ -45,8 +45,8 @@ from pgmt.envs.segments import Readouts, SegmentedStepMixin
 from pgmt.envs.state import TrackingState
 from pgmt.selection import is_mask, put, rows, take
 from pgmt.sim.base import concrete_device
+from pgmt.terrain.config import FAMILIES
 
-TERRAIN_FAMILIES = ("flat", "slopes", "stairs", "boxes", "rough")
 _NO_SPEC = -1
 
 
@@ -173,7 +173,7 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
         )  # fmt: skip
         self.relaxation = (
             rx.Relaxation(
-                cfg.relaxation, TERRAIN_FAMILIES,
+                cfg.relaxation, FAMILIES,
                 {"link_pos": self.layout.lower_bodies.numel(),
                  "link_ori": self.layout.lower_bodies.numel(),
                  "joint_pos": self.layout.lower_joints.numel()}, device,
@@ -238,7 +238,7 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
         self._obs_bad = torch.zeros(n, dtype=torch.bool, device=device)  # the last observation
         self._nonfinite = torch.zeros(n, dtype=torch.bool, device=device)  # ended non-finite
         self._proprio_bias = torch.zeros(n, ob.PROPRIO_DIM, **f32)  # the encoder bias, on joint_pos
-        self._episode_block = torch.zeros(n, len(TERRAIN_FAMILIES) + 3, **f32)
+        self._episode_block = torch.zeros(n, len(FAMILIES) + 3, **f32)
         self.history = ob.HistoryBuffer(n, cfg.history_len, ob.PROPRIO_DIM, device)
         self.episode_return = torch.zeros(n, len(self.reward_groups), **f32)
         self._pending = torch.full((n, 5), _NO_SPEC, **lg)  # clip, frame, seed, level, col
@@ -246,7 +246,7 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
         self._stats = self._zero_stats()
         self._priv = ob.privileged_layout(robot.NUM_BODIES)
         self._all_ids = torch.arange(n, device=device)
-        self._family_ids = torch.arange(len(TERRAIN_FAMILIES), device=device)
+        self._family_ids = torch.arange(len(FAMILIES), device=device)
         self._graphs: dict | None = None  # CUDA graphs of the sync-free step's segments
         self.sync_free = self.device.type != "cpu"
         """Resets and pushes by masks over all envs (no host reads; the default off the CPU)

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-DEFAULT_FAMILIES: tuple[str, ...] = ("flat", "slopes", "stairs", "boxes", "rough")
-"""Terrain family names, in `pgmt.terrain.FAMILIES` order."""
+from pgmt.terrain.config import FAMILIES
 
 
 @dataclass
@@ -16,7 +15,7 @@ class EvalConfig:
     """Seed of the episode specs (`pgmt.eval.protocol`); same seed = same episodes for every policy."""
     episodes_per_cell: int = 192
     """Episodes per (family, level) cell; 5 families x 10 levels x 192 = 9,600 in the paper."""
-    families: list[str] = field(default_factory=lambda: list(DEFAULT_FAMILIES))
+    families: list[str] = field(default_factory=lambda: list(FAMILIES))
     """Terrain families evaluated (names of `pgmt.terrain.FAMILIES`)."""
     levels: list[int] = field(default_factory=lambda: list(range(10)))
     """Terrain levels evaluated (0 = easiest, 9 = hardest, the "L9" column)."""
