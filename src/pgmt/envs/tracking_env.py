@@ -48,6 +48,8 @@ from pgmt.sim.base import concrete_device
 from pgmt.terrain.config import FAMILIES
 
 _NO_SPEC = -1
+SPEC_FIELDS = {"clip": 0, "frame": 1, "seed": 2, "level": 3, "col": 4}
+"""columns of the pending episode specs ``[N, 5]`` (long; `_NO_SPEC` where none is pending)"""
 
 
 class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, EnvBase):
@@ -241,7 +243,7 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
         self._episode_block = torch.zeros(n, len(FAMILIES) + 3, **f32)
         self.history = ob.HistoryBuffer(n, cfg.history_len, ob.PROPRIO_DIM, device)
         self.episode_return = torch.zeros(n, len(self.reward_groups), **f32)
-        self._pending = torch.full((n, 5), _NO_SPEC, **lg)  # clip, frame, seed, level, col
+        self._pending = torch.full((n, len(SPEC_FIELDS)), _NO_SPEC, **lg)  # SPEC_FIELDS
         self._spec_episode = torch.zeros(n, **lg)  # 1: the current episode came from a spec
         self._stats = self._zero_stats()
         self._priv = ob.privileged_layout(robot.NUM_BODIES)
@@ -308,14 +310,14 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
         cols = [torch.as_tensor(v, dtype=torch.long, device=dev).reshape(-1) for v in vals]
         if any(c.shape != env_ids.shape for c in cols):
             raise ValueError("episode spec fields must all have the shape of env_ids [M]")
-        if bool((cols[0] < 0).any() | (cols[0] >= self.motions.num_clips).any()):
+        clip_ids, _, seeds, lv, col = cols  # SPEC_FIELDS
+        if bool((clip_ids < 0).any() | (clip_ids >= self.motions.num_clips).any()):
             raise ValueError(f"clip ids must lie in [0, {self.motions.num_clips})")
-        if bool((cols[2] < 0).any()):
+        if bool((seeds < 0).any()):
             raise ValueError("episode seeds must be >= 0")
         if terrain_cols is not None:
             if self.terrain is None:
                 raise ValueError("terrain_levels/cols given, but this env has no terrain")
-            lv, col = cols[3], cols[4]
             tiled = col != _NO_SPEC
             nl, nc = self.terrain.num_levels, self.terrain.num_cols
             if bool(
@@ -689,16 +691,17 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
         ids = self._all_ids if is_mask(sel) else sel
         m = rows(sel)
         cfg, dev = self.cfg, self.device
-        pending = take(self._pending, sel)  # [·, 5] (indices: already a copy)
+        pending = take(self._pending, sel)  # [·, 5] SPEC_FIELDS (indices: already a copy)
         if is_mask(sel):
             pending = pending.clone()
-        has_spec = pending[:, 0] != _NO_SPEC
+        spec_clip, spec_frame, spec_seed, spec_level, spec_col = pending.unbind(-1)  # SPEC_FIELDS
+        has_spec = spec_clip != _NO_SPEC
         put(self._pending, sel, _NO_SPEC)
         put(self._spec_episode, sel, has_spec.long())
         episode_index = take(self.episode_index, sel) + 1
         put(self.episode_index, sel, episode_index)
         train_seed = rnd.training_episode_seed(self._seed, ids, episode_index)
-        seed = torch.where(has_spec, pending[:, 2], train_seed)
+        seed = torch.where(has_spec, spec_seed, train_seed)
         put(self.episode_seed, sel, seed)
 
         # clip and start frame
@@ -708,9 +711,9 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
             num_clips = self.motions.num_clips
             clip = (u_env[:, 0] * num_clips).long().clamp_max(num_clips - 1)
             start = (u_env[:, 1] * self.motions.num_frames[clip].to(torch.float32)).long()
-        clip = torch.where(has_spec, pending[:, 0], clip.to(dev).long())
+        clip = torch.where(has_spec, spec_clip, clip.to(dev).long())
         last = self.motions.num_frames[clip] - 1
-        start = torch.minimum(torch.where(has_spec, pending[:, 1], start.to(dev).long()), last)
+        start = torch.minimum(torch.where(has_spec, spec_frame, start.to(dev).long()), last)
         start = start.clamp_min(0)
         put(self.clip_id, sel, clip)
         put(self.start_frame, sel, start)
@@ -733,12 +736,12 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
                 family = take(self.curriculum.family, sel).to(dev).long()
                 level = take(self.curriculum.level, sel).to(dev).long()
                 col = take(self.curriculum.col, sel).to(dev).long()
-            spec_tile = has_spec & (pending[:, 4] != _NO_SPEC)
-            spec_level, spec_col = pending[:, 3].clamp_min(0), pending[:, 4].clamp_min(0)
+            spec_tile = has_spec & (spec_col != _NO_SPEC)
+            spec_level, spec_col = spec_level.clamp_min(0), spec_col.clamp_min(0)
             centre = torch.where(spec_tile[:, None], self._tile_center_w[spec_level, spec_col],
                                  centre)  # fmt: skip
             family = torch.where(spec_tile, self._tile_family[spec_level, spec_col], family)
-            level = torch.where(spec_tile, pending[:, 3], level)
+            level = torch.where(spec_tile, spec_level, level)
             tile = level * self.terrain.num_cols + torch.where(spec_tile, spec_col, col)
             pc = cfg.placement
             pts = pl.window_points(self.motions, self._window_xy, clip, start,
