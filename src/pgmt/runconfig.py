@@ -62,9 +62,8 @@ class RunConfig:
     cuda_alloc_conf: str | None = "expandable_segments:True"
     """torch's CUDA allocator settings, set as ``PYTORCH_CUDA_ALLOC_CONF`` before CUDA starts
     when that variable is unset (a value in the environment wins); None: torch's defaults.
-    Expandable segments grow a few large blocks instead of caching many fixed-size ones: with
-    them (and 2 micro-batches) stage 2 at 15,360 envs held 6.3 GiB less on an H200 at the same
-    speed (`benchmarks/RESULTS.md`, `bench scale`, session 11)."""
+    Expandable segments grow a few large blocks instead of caching many fixed-size ones, which
+    holds less of the card at large env counts for the same speed (`benchmarks/RESULTS.md`)."""
     iterations: StageIterations = field(default_factory=StageIterations)
     iteration_cap: int | None = None
     """Upper bound on every stage's iterations, over what rows set (``train=smoke``: 1)."""

@@ -235,9 +235,8 @@ class EnvConfig:
     """Sample clips/start frames by failure (``AdaptiveSampler``); else uniform."""
     cuda_graphs: bool = True
     """On CUDA, capture the step's observation/reward/reset work in CUDA graphs around the
-    physics graph (the env's host overhead is otherwise ~1,000 kernel launches per step; about
-    2x the env throughput on an H100). No effect on the CPU. Checked against the eager step by
-    ``tests/test_envs_gpu.py``."""
+    physics graph (the env's host overhead is otherwise ~1,000 kernel launches per step). No
+    effect on the CPU. Checked against the eager step by ``tests/test_envs_gpu.py``."""
     compile: bool = False
     """``torch.compile`` (inductor, static shapes, inductor's CUDA graphs off) the step's
     rewards, terminations and observations, and on the mask path (``sync_free``, the CUDA
@@ -246,10 +245,9 @@ class EnvConfig:
     the simulator stay eager. On CUDA the compiled kernels run inside the env's own CUDA
     graphs (``cuda_graphs``). The first step compiles (~20-40 s on 2 CPU cores, less with a
     warm inductor cache); values agree with the eager step to float rounding (~1e-6), done
-    flags exactly unless a value lies within rounding of a threshold. The env's own time per
-    step (beyond its physics) halves on an H100 at 8192 envs, and the step is 8-13% faster on
-    the CPU at 64 worlds (``python -m pgmt.bench env --compile``, ``benchmarks/RESULTS.md``).
-    Checked against the eager step by ``tests/test_envs_compile.py``."""
+    flags exactly unless a value lies within rounding of a threshold. What it saves:
+    ``python -m pgmt.bench env --compile`` (figures in ``benchmarks/RESULTS.md``). Checked
+    against the eager step by ``tests/test_envs_compile.py``."""
     rewards: RewardConfig = field(default_factory=RewardConfig)
     relaxation: RelaxationConfig = field(default_factory=RelaxationConfig)
     position_correction: PositionCorrectionConfig = field(default_factory=PositionCorrectionConfig)

@@ -241,8 +241,8 @@ class PolicyTerrainConfig:
     """How the terrain tokens enter the IFM: ``scheduled`` (the gate on their attention weights
     opens linearly from 0 at injection, actions unchanged, to 1, the paper's plain attention,
     over ``gate_open_iterations``; logged as ``model/terrain_gate``), ``learned`` (a learned
-    per-head gate from ``gate_init``: the closed-gate variant; in both committed built-in
-    stage-2 runs it stayed below 0.08, the terrain barely used) or ``open`` (1 from the start)"""
+    per-head gate from ``gate_init``: a closed gate that PPO may open, which in practice
+    stays nearly closed, `benchmarks/RESULTS.md`) or ``open`` (1 from the start)"""
     gate_open_iterations: int = 200
     """``scheduled``: stage-2 iterations over which the gate opens"""
     gate_init: float = 0.0

@@ -35,9 +35,8 @@ class PPOConfig:
     """Initial Adam learning rate (of a fresh run; see ``warm_start_lr``)."""
     warm_start_lr: bool = True
     """A stage started from another stage's checkpoint (stage 2 from stage 1) starts at that
-    checkpoint's learning rate, where its adaptive schedule had settled, not at ``lr``. At the
-    fresh 1e-3, the first update of stage 2 moved the converged stage-1 policy by a KL of 48
-    and its failure rate went from 0.03 to 0.87 (`benchmarks/RESULTS.md`, session 11)."""
+    checkpoint's learning rate, where its adaptive schedule had settled, not at ``lr``: a
+    fresh 1e-3 moves a converged policy far in one update (`benchmarks/RESULTS.md`)."""
     adaptive_lr: bool = True
     """Adapt the learning rate to hold the approximate KL near desired_kl (rsl_rl schedule)."""
     desired_kl: float = 0.01
