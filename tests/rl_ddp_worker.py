@@ -36,7 +36,7 @@ def budget_stop(out_dir: Path, backend: str) -> None:
         actor, critic = make_toy_actor_critic(env, hidden=16)
         actor.to(env.device), critic.to(env.device)
         budget_s = 1e-6 if info.rank == 0 else 1e9
-        cfg = TrainerConfig(seed=3, steps_per_env=8, save_every=100, wandb=False,
+        cfg = TrainerConfig(seed=3, steps_per_env=8, save_every=100, loggers=["jsonl"],
                             progress_bar=False, time_budget_s=budget_s)  # fmt: skip
         trainer = Trainer(env, actor, critic, PPOConfig(), cfg, out_dir / "run")
         if info.rank == 0:  # a slow disk: rank 0 writes the checkpoint late
@@ -67,7 +67,7 @@ def main(out_dir: Path, backend: str) -> None:
             if info.rank == 0
             else {"episode/count": 3.0, "episode/length_mean": 12.0, "curriculum/x": 3.0}
         )
-        cfg = TrainerConfig(seed=3, steps_per_env=8, save_every=2, wandb=False, progress_bar=False)
+        cfg = TrainerConfig(seed=3, steps_per_env=8, save_every=2, loggers=["jsonl"], progress_bar=False)
         trainer = Trainer(env, actor, critic, PPOConfig(), cfg, out_dir / "run")
         trainer.train(2)
         result = {

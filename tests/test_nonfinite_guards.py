@@ -194,7 +194,7 @@ def test_training_survives_a_nan_and_a_runaway_action(tmp_path, monkeypatch):
 def test_trainer_logs_the_guards_counters(tmp_path):
     env = ToyReachEnv(8, seed=0)
     actor, critic = make_toy_actor_critic(env)
-    trainer = Trainer(env, actor, critic, PPOConfig(), TrainerConfig(wandb=False, progress_bar=False,
+    trainer = Trainer(env, actor, critic, PPOConfig(), TrainerConfig(loggers=["jsonl"], progress_bar=False,
                       steps_per_env=4), tmp_path)  # fmt: skip
     record = trainer.iterate()
     assert record["ppo/dropped_samples"] == 0 and record["ppo/skipped_steps"] == 0

@@ -12,7 +12,7 @@ def _cuda_trainer(run_dir, num_envs: int, **options) -> Trainer:
     """The toy task's trainer with env, actor and critic on the GPU."""
     env = ToyReachEnv(num_envs, device="cuda")
     actor, critic = make_toy_actor_critic(env)
-    cfg = TrainerConfig(wandb=False, progress_bar=False, **options)
+    cfg = TrainerConfig(loggers=["jsonl"], progress_bar=False, **options)
     return Trainer(env, actor.to("cuda"), critic.to("cuda"), PPOConfig(), cfg, run_dir)
 
 

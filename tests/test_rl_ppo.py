@@ -36,7 +36,7 @@ def _train_toy(tmp_path, iterations: int = 20) -> tuple[float, float]:
     torch.manual_seed(0)
     env = ToyReachEnv(64, seed=0)
     actor, critic = make_toy_actor_critic(env)
-    cfg = TrainerConfig(seed=0, wandb=False, progress_bar=False)
+    cfg = TrainerConfig(seed=0, loggers=["jsonl"], progress_bar=False)
     trainer = Trainer(env, actor, critic, PPOConfig(), cfg, tmp_path)
     before = _evaluate(trainer.policy())
     for _ in range(iterations):
@@ -168,7 +168,7 @@ def test_first_minibatch_ratio_is_one_with_normalised_observations(tmp_path):
     torch.manual_seed(0)
     env = ToyReachEnv(32, seed=0)
     actor, critic = make_toy_actor_critic(env)
-    cfg = TrainerConfig(seed=0, wandb=False, progress_bar=False, steps_per_env=8)
+    cfg = TrainerConfig(seed=0, loggers=["jsonl"], progress_bar=False, steps_per_env=8)
     trainer = Trainer(env, actor, critic, PPOConfig(), cfg, tmp_path)
     trainer.iterate()  # moves the normaliser statistics away from (0, 1)
     assert trainer.normalizer.count(("obs", "proprio")) > 0
@@ -235,7 +235,7 @@ def test_compact_rollout_gives_the_advantages_of_the_full_one(tmp_path):
     env = ToyReachEnv(16, seed=0)
     actor, critic = make_toy_actor_critic(env)
     cfg = TrainerConfig(
-        seed=0, wandb=False, progress_bar=False, steps_per_env=40, compact_rollout=False
+        seed=0, loggers=["jsonl"], progress_bar=False, steps_per_env=40, compact_rollout=False
     )  # fmt: skip  (horizon 32: some episodes end)
     trainer = Trainer(env, actor, critic, PPOConfig(), cfg, tmp_path)
     trainer._make_collector()
@@ -264,7 +264,7 @@ def _toy_trainer(tmp_path, micro_batches: int) -> Trainer:
     torch.manual_seed(0)
     env = ToyReachEnv(30, seed=0)
     actor, critic = make_toy_actor_critic(env)
-    cfg = TrainerConfig(seed=0, wandb=False, progress_bar=False, steps_per_env=8)
+    cfg = TrainerConfig(seed=0, loggers=["jsonl"], progress_bar=False, steps_per_env=8)
     return Trainer(env, actor, critic, PPOConfig(micro_batches=micro_batches), cfg, tmp_path)
 
 

@@ -33,7 +33,7 @@ def _trainer(
     env = ToyReachEnv(16, seed=0)
     actor, critic = make_toy_actor_critic(env, hidden=hidden)
     options = dict(seed=0, max_iterations=10, save_every=2, steps_per_env=8, stage=stage)
-    options.update(wandb=False, progress_bar=False, plot_every=2)
+    options.update(loggers=["jsonl"], progress_bar=False, plot_every=2)
     options.update(cfg)
     ppo = ppo or PPOConfig()
     return Trainer(env, actor, critic, ppo, TrainerConfig(**options), run_dir, {"k": 1})
@@ -175,14 +175,29 @@ def test_run_info_with_and_without_git(tmp_path):
 
 
 @pytest.mark.slow
-def test_wandb_runs_offline_in_the_run_folder(tmp_path, monkeypatch):
+def test_wandb_runs_offline_and_tensorboard_counts_env_steps(tmp_path, monkeypatch):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
     monkeypatch.delenv("WANDB_MODE", raising=False)
-    trainer = _trainer(tmp_path, wandb=True)
-    trainer.train(1)
+    trainer = _trainer(tmp_path, loggers=["jsonl", "wandb", "tensorboard"])
+    trainer.train(2)
     runs = list((tmp_path / "wandb").glob("offline-run-*"))
     assert len(runs) == 1
-    state = load_checkpoint(checkpoint_path(tmp_path, 1))
+    state = load_checkpoint(checkpoint_path(tmp_path, 2))
     assert state["wandb_id"] and state["wandb_id"] in runs[0].name
+    records = [json.loads(x) for x in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    (chunk,) = (tmp_path / "tensorboard").iterdir()
+    events = EventAccumulator(str(chunk)).Reload()
+    kl = events.Scalars("ppo/approx_kl")
+    assert [e.step for e in kl] == [r["env_steps"] for r in records]  # x-axis: env steps
+    assert [e.value for e in kl] == pytest.approx([r["ppo/approx_kl"] for r in records])
+
+
+def test_loggers_are_named_from_a_known_list():
+    with pytest.raises(ValueError, match=r"trainer.loggers=\['jsonl', 'mlflow'\]"):
+        TrainerConfig(loggers=["jsonl", "mlflow"])
+    with pytest.raises(ValueError, match="with jsonl"):
+        TrainerConfig(loggers=["wandb"])
 
 
 def test_episode_tracker_hand_computed():
@@ -273,7 +288,7 @@ def test_warm_start_begins_at_the_checkpoints_learning_rate(tmp_path, carry):
 def test_model_argument_must_own_actor_and_critic_parameters(tmp_path):
     env = ToyReachEnv(4)
     actor, critic = make_toy_actor_critic(env, hidden=8)
-    cfg = TrainerConfig(wandb=False, progress_bar=False)
+    cfg = TrainerConfig(loggers=["jsonl"], progress_bar=False)
     owner = torch.nn.ModuleList([actor, critic])
     trainer = Trainer(env, actor, critic, PPOConfig(), cfg, tmp_path, model=owner)
     assert set(trainer.model.state_dict()) == set(owner.state_dict())
@@ -300,7 +315,7 @@ def test_training_with_a_critic_head_matches_the_full_critic(tmp_path):
         torch.manual_seed(0)
         env = ToyReachEnv(16, seed=0)
         actor, critic = make_toy_actor_critic(env, hidden=32)
-        cfg = TrainerConfig(seed=0, steps_per_env=8, wandb=False, progress_bar=False)
+        cfg = TrainerConfig(seed=0, steps_per_env=8, loggers=["jsonl"], progress_bar=False)
         head = critic.module[1] if use_head else None
         trainer = Trainer(env, actor, critic, PPOConfig(), cfg, tmp_path / str(use_head),
                           critic_head=head)  # fmt: skip

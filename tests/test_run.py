@@ -51,7 +51,7 @@ def test_rows_share_stage1_only_when_it_would_train_the_same():
     assert keys["pretrain"] == keys["ours"]
     # how a run is executed, logged or checkpointed does not make it another stage 1
     quiet = ["+ablation=ours", "trainer.time_budget_s=600", "trainer.save_every=7",
-             "trainer.progress_bar=false", "trainer.wandb=false", "env.cuda_graphs=false",
+             "trainer.progress_bar=false", "trainer.loggers=[jsonl]", "env.cuda_graphs=false",
              "env.compile=true", "ppo.micro_batches=2", "trainer.compile_model=true"]  # fmt: skip
     assert pretrain_key(_compose(quiet)) == keys["ours"]
     assert pretrain_key(_compose(["+ablation=ours", "ppo.lr=0.0005"])) != keys["ours"]

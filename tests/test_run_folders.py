@@ -5,6 +5,7 @@ chunks share a group."""
 
 from __future__ import annotations
 
+import importlib.machinery
 import json
 import subprocess
 import sys
@@ -155,6 +156,9 @@ def _fake_wandb(monkeypatch) -> list[dict]:
         def log(self, *a, **k):
             pass
 
+        def define_metric(self, *a, **k):
+            pass
+
         def finish(self):
             pass
 
@@ -163,7 +167,10 @@ def _fake_wandb(monkeypatch) -> list[dict]:
         calls.append(kwargs)
         return made
 
-    monkeypatch.setitem(sys.modules, "wandb", types.SimpleNamespace(init=init))
+    fake = types.ModuleType("wandb")
+    fake.__spec__ = importlib.machinery.ModuleSpec("wandb", None)
+    fake.init = init
+    monkeypatch.setitem(sys.modules, "wandb", fake)
     return calls
 
 
@@ -175,7 +182,7 @@ def test_wandb_chunks_of_a_run_share_its_group(tmp_path, monkeypatch, mode):
     monkeypatch.setenv("WANDB_MODE", mode)
     run_dir = tmp_path / "run"
     for _ in range(2):
-        _chunk(_smoke(tmp_path, *CHUNK, "trainer.wandb=true"), run_dir)
+        _chunk(_smoke(tmp_path, *CHUNK, "trainer.loggers=[jsonl,wandb]"), run_dir)
     first, second = calls
     assert first["mode"] == second["mode"] == mode
     assert first["group"] == second["group"] and first["group"].startswith("run-")

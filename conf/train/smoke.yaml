@@ -9,7 +9,7 @@ cache_dir: ${hydra:runtime.output_dir}/cache
 results_dir: ${hydra:runtime.output_dir}/results
 trainer:
   steps_per_env: 4
-  wandb: false
+  loggers: [jsonl]
   progress_bar: false
 ppo:
   num_epochs: 1

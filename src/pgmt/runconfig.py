@@ -164,6 +164,7 @@ def refuse_copied_keys(cfg: RunConfig) -> None:
 RETIRED_KEYS: dict[str, str] = {
     "trainer.cuda_graph_policy": "2026-12-12: TorchRL's policy CUDA graph failed its GPU check",
     "curriculum.spawn_offset_m": "2026-12-21: episodes are placed by env.placement",
+    "trainer.wandb": "2026-12-21: trainer.loggers names where the metrics go",
 }
 """Dotted config keys that older checkpoints may still hold -> when and why they went. None of
 them changed what a checkpoint's weights mean."""
@@ -210,7 +211,7 @@ EXECUTION_KEYS: tuple[str, ...] = (
     "env.cuda_graphs", "env.compile", "trainer.compile_model", "ppo.micro_batches",
     # logging, checkpoint cadence, one call's budget
     "trainer.time_budget_s", "trainer.save_every", "trainer.plot_every", "trainer.progress_bar",
-    "trainer.wandb", "trainer.wandb_project",
+    "trainer.loggers", "trainer.wandb_project", "trainer.wandb_entity", "trainer.wandb_tags",
     # read once when a stage starts from another stage's checkpoint, never on a resume
     "ppo.warm_start_lr",
 )  # fmt: skip

@@ -314,7 +314,7 @@ def make_context(args: argparse.Namespace, tmp_dir: Path) -> Context:
     alloc_conf = None
     if device != "cpu":  # as pgmt.run does, before CUDA starts
         alloc_conf = apply_cuda_alloc_conf(RunConfig.cuda_alloc_conf, os.environ)
-    trainer = TrainerConfig(wandb=False, progress_bar=False, steps_per_env=args.steps_per_env,
+    trainer = TrainerConfig(loggers=["jsonl"], progress_bar=False, steps_per_env=args.steps_per_env,
                             compile_model=args.compile_model)  # fmt: skip
     ppo = PPOConfig(micro_batches=args.micro_batches)
     env = EnvConfig(recovery=RecoveryConfig(enabled=args.recovery == "pool"),

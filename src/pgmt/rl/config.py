@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+LOGGERS = ("jsonl", "wandb", "tensorboard")
+"""What ``TrainerConfig.loggers`` may name."""
+
 
 @dataclass
 class PPOConfig:
@@ -101,10 +104,17 @@ class TrainerConfig:
     """Save a checkpoint every this many iterations (and at the end and on SIGINT/SIGTERM)."""
     plot_every: int = 100
     """Redraw the learning-curve PNG every this many iterations (and at the end)."""
-    wandb: bool = True
-    """Log to Weights & Biases (offline unless WANDB_MODE says otherwise)."""
+    loggers: list[str] = field(default_factory=lambda: ["jsonl", "wandb"])
+    """Where each iteration's record goes: ``jsonl`` (``metrics.jsonl``, the canonical record,
+    always written), ``wandb`` (Weights & Biases, offline unless ``WANDB_MODE=online``),
+    ``tensorboard`` (event files under ``tensorboard/`` in the run folder); TorchRL's loggers
+    (`pgmt.rl.logger`), x-axis env steps."""
     wandb_project: str = "pgmt"
     """W&B project name."""
+    wandb_entity: str | None = None
+    """W&B entity (team or user; None: the account's default)."""
+    wandb_tags: list[str] = field(default_factory=list)
+    """W&B tags of the run."""
     progress_bar: bool = True
     """Show a tqdm progress bar (rank 0 only)."""
     compile_model: bool = False
@@ -117,3 +127,9 @@ class TrainerConfig:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
         if self.time_budget_s is not None and self.time_budget_s <= 0:
             raise ValueError(f"time_budget_s={self.time_budget_s} must be > 0 (or None: no budget)")
+        unknown = sorted(set(self.loggers) - set(LOGGERS))
+        if unknown or "jsonl" not in self.loggers:
+            raise ValueError(
+                f"trainer.loggers={list(self.loggers)}: use names of {list(LOGGERS)}, with jsonl "
+                "(metrics.jsonl is the record every tool here reads), e.g. [jsonl,tensorboard]"
+            )

@@ -1,11 +1,13 @@
-"""Per-iteration metrics: ``metrics.jsonl`` in the run folder, wandb, and a learning-curve PNG.
+"""Per-iteration metrics: ``metrics.jsonl`` in the run folder (canonical), mirrored to wandb
+and TensorBoard through TorchRL's loggers, and a learning-curve PNG.
 
-wandb runs offline by default (no account needed, nothing sent anywhere); set
-``WANDB_MODE=online`` (or ``disabled``) to change that. wandb cannot resume an offline run, so
-each invocation of a run (a chunk between resumes) is one wandb run, named
-``<run folder>@<first iteration>``, in a group named after the run folder that every chunk
-shares (kept in the checkpoint); ``wandb sync`` uploads them, and the group shows them as one
-curve. Online, a resume continues the same wandb run. Metric names are the fixed ones of
+The mirrors put env steps on the x-axis. wandb runs offline by default (no account needed,
+nothing sent anywhere); set ``WANDB_MODE=online`` (or ``disabled``) to change that. wandb
+cannot resume an offline run, so each invocation of a run (a chunk between resumes) is one
+wandb run, named ``<run folder>@<first iteration>``, in a group named after the run folder that
+every chunk shares (kept in the checkpoint); ``wandb sync`` uploads them, and the group shows
+them as one curve. Online, a resume continues the same wandb run. TensorBoard writes event
+files under ``<run folder>/tensorboard/``. Metric names are the fixed ones of
 docs/interfaces.md ("Training diagnostics").
 """
 
@@ -15,8 +17,7 @@ import json
 import math
 import os
 import secrets
-import warnings
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -58,12 +59,12 @@ def read_metrics(path: str | Path) -> list[dict[str, Any]]:
 
 
 class MetricsLogger:
-    """Writes one JSON object per iteration and mirrors it to wandb.
+    """Writes one JSON object per iteration and mirrors it to the other ``loggers``.
 
     Args:
         run_dir: the run folder (created if missing).
-        use_wandb: also log to wandb (``wandb.init(dir=run_dir, mode=$WANDB_MODE or offline)``).
-        project: wandb project.
+        loggers: names of `pgmt.rl.config.LOGGERS`; ``jsonl`` is always written.
+        project, entity, tags: the wandb run's project, entity (None: the default) and tags.
         config: resolved run config for wandb.
         wandb_id: id of the wandb run to continue online (a resumed run keeps its curve).
         wandb_group: the group every chunk of this run logs into (None: a new one).
@@ -73,12 +74,14 @@ class MetricsLogger:
     def __init__(
         self,
         run_dir: str | Path,
-        use_wandb: bool = False,
+        loggers: Sequence[str] = ("jsonl",),
         project: str = "pgmt",
         config: Mapping[str, Any] | None = None,
         wandb_id: str | None = None,
         wandb_group: str | None = None,
         resume_iteration: int | None = None,
+        entity: str | None = None,
+        tags: Sequence[str] = (),
     ) -> None:
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -91,33 +94,20 @@ class MetricsLogger:
         with open(self.path, "w") as f:
             f.writelines(json.dumps(r) + "\n" for r in self.records)
         self._file = open(self.path, "a")  # noqa: SIM115 (kept open for the run)
-        self._wandb = None
-        if use_wandb:
-            try:
-                import wandb
-            except ImportError:
-                warnings.warn("wandb is not installed: logging to metrics.jsonl only", stacklevel=2)
-                use_wandb = False
+        self._wandb = None  # TorchRL's WandbLogger
+        self._tensorboard = None  # TorchRL's TensorboardLogger
         self.wandb_group = wandb_group or f"{self.run_dir.name}-{secrets.token_hex(4)}"
-        if use_wandb:
-            mode = os.environ.get("WANDB_MODE", "offline")
-            first = (resume_iteration or 0) + 1
-            continue_online = mode == "online" and wandb_id is not None
-            self._wandb = wandb.init(
-                project=project,
-                dir=str(self.run_dir),
-                mode=mode,
-                config=dict(config or {}),
-                group=self.wandb_group,
-                name=self.run_dir.name if continue_online else f"{self.run_dir.name}@{first}",
-                id=wandb_id if continue_online else None,
-                resume="allow" if continue_online else None,
-            )
+        first = (resume_iteration or 0) + 1
+        if "wandb" in loggers:
+            self._wandb = _wandb_logger(self.run_dir, first, project, entity, list(tags),
+                                        config, wandb_id, self.wandb_group)  # fmt: skip
+        if "tensorboard" in loggers:
+            self._tensorboard = _tensorboard_logger(self.run_dir, first)
 
     @property
     def wandb_id(self) -> str | None:
         """Id of the wandb run (stored in checkpoints so a resume continues it)."""
-        return None if self._wandb is None else self._wandb.id
+        return None if self._wandb is None else self._wandb.experiment.id
 
     def log(self, metrics: Mapping[str, Any]) -> dict[str, Any]:
         """Append one iteration's record (fixed names filled with ``None`` if absent)."""
@@ -126,9 +116,14 @@ class MetricsLogger:
         self._file.write(json.dumps(record) + "\n")
         self._file.flush()
         self.records.append(record)
+        numeric = {k: v for k, v in record.items()
+                   if isinstance(v, int | float) and not isinstance(v, bool)}  # fmt: skip
+        step = int(record.get("env_steps") or 0)  # the mirrors' x-axis
         if self._wandb is not None:
-            numeric = {k: v for k, v in record.items() if isinstance(v, int | float)}
-            self._wandb.log(numeric, step=int(record["iteration"]))
+            self._wandb.log_metrics(numeric, step=step)
+        if self._tensorboard is not None:
+            for key, value in numeric.items():
+                self._tensorboard.log_scalar(key, value, step=step)
         return record
 
     def plot(self, path: str | Path | None = None) -> Path:
@@ -138,8 +133,42 @@ class MetricsLogger:
     def close(self) -> None:
         self._file.close()
         if self._wandb is not None:
-            self._wandb.finish()
+            self._wandb.experiment.finish()
             self._wandb = None
+        if self._tensorboard is not None:
+            self._tensorboard.experiment.close()
+            self._tensorboard = None
+
+
+def _wandb_logger(run_dir: Path, first: int, project: str, entity: str | None, tags: list[str],
+                  config: Mapping[str, Any] | None, wandb_id: str | None, group: str):  # fmt: skip
+    """TorchRL's WandbLogger for one chunk of the run starting at iteration ``first``."""
+    try:
+        from torchrl.record.loggers import WandbLogger
+    except ImportError as err:  # wandb is a dependency; TorchRL refuses without it
+        raise ImportError(f"trainer.loggers names wandb, but {err}: pip install wandb") from None
+    mode = os.environ.get("WANDB_MODE", "offline")
+    online = mode == "online" and wandb_id is not None
+    return WandbLogger(
+        exp_name=run_dir.name if online else f"{run_dir.name}@{first}", save_dir=str(run_dir),
+        id=wandb_id if online else None, project=project, log_env_packages=False,
+        # wandb.init keywords: offline chunks are new runs of one group; online resumes
+        mode=mode, entity=entity, tags=tags, group=group, config=dict(config or {}),
+        resume="allow" if online else None,
+    )  # fmt: skip
+
+
+def _tensorboard_logger(run_dir: Path, first: int):
+    """TorchRL's TensorboardLogger writing ``run_dir/tensorboard/chunk@<first>``."""
+    try:
+        import tensorboard  # noqa: F401  (torch.utils.tensorboard needs it)
+    except ImportError:
+        raise ImportError(
+            "trainer.loggers names tensorboard, which is not installed: pip install 'pgmt[tensorboard]'"
+        ) from None
+    from torchrl.record.loggers import TensorboardLogger
+
+    return TensorboardLogger(exp_name=f"chunk@{first}", log_dir=str(run_dir / "tensorboard"))
 
 
 def plot_learning_curves(records: list[Mapping[str, Any]], path: str | Path) -> Path:

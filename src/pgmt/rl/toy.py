@@ -223,7 +223,7 @@ def main(argv: list[str] | None = None) -> None:
     actor, critic = make_toy_actor_critic(env, hidden=args.hidden)
     actor.to(env.device)
     critic.to(env.device)
-    cfg = TrainerConfig(max_iterations=args.iterations, wandb=False, save_every=args.iterations)
+    cfg = TrainerConfig(max_iterations=args.iterations, loggers=["jsonl"], save_every=args.iterations)
     trainer = Trainer(env, actor, critic, PPOConfig(), cfg, args.run_dir)
     trainer.train()
     records = read_metrics(f"{args.run_dir}/metrics.jsonl")

@@ -504,8 +504,10 @@ class Trainer:
         if self.dist.is_main:
             self.logger = MetricsLogger(
                 self.run_dir,
-                use_wandb=self.cfg.wandb,
+                loggers=self.cfg.loggers,
                 project=self.cfg.wandb_project,
+                entity=self.cfg.wandb_entity,
+                tags=self.cfg.wandb_tags,
                 config=self.config,
                 wandb_id=self._wandb_id,
                 wandb_group=self._wandb_group,
