@@ -74,7 +74,7 @@ if [ "${TRAIN_S:-0}" -gt 0 ]; then
   [ $limit -gt $((TRAIN_S + 120)) ] && limit=$((TRAIN_S + 120))
   echo "training for at most ${TRAIN_S} s (hard stop after ${limit} s)"
   timeout $limit ${LAUNCH:-python} -m pgmt.run device=cuda stage=${STAGE:-pretrain} \
-    hydra.run.dir=$RUN trainer.loggers=[jsonl] trainer.progress_bar=false trainer.save_every=25 \
+    hydra.run.dir=$RUN 'trainer.loggers=[jsonl]' trainer.progress_bar=false trainer.save_every=25 \
     trainer.time_budget_s=$TRAIN_S ${EXTRA:-} > "$OUT/train.log" 2>&1
   echo "train rc=$?"; tail -25 "$OUT/train.log"
   # the run folder without old checkpoints (the latest one is enough to resume)

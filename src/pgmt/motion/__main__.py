@@ -1,5 +1,6 @@
-"""Command line: ``python -m pgmt.motion import PATH... --out DIR`` and
-``python -m pgmt.motion show CLIP --out FILE.png``.
+"""Command line: ``python -m pgmt.motion import PATH... --out DIR``,
+``python -m pgmt.motion show CLIP --out FILE.png`` and
+``python -m pgmt.motion replay CLIP --out FILE.mp4 [--terrain FAMILY:LEVEL]``.
 
 ``import`` converts every motion file of the given dataset specs (files, folders, globs, list
 files, ``builtin``) to the processed npz form, writes ``DIR/<source stem>.npz`` per clip and
@@ -9,7 +10,12 @@ warnings say which file was renamed). A bad file does not stop the import: its r
 ``ERROR``, the failures are listed after the table and the exit status is 1. Bad options
 (``--fps``, ``--max-frames``, an unwritable ``--out`` or ``--cache-dir``) are refused before
 any work (exit status 2). ``show`` plots a clip: a processed npz, any motion file, or
-``builtin:NAME``.
+``builtin:NAME``. ``replay`` renders such a clip kinematically on the robot to a video (MP4:
+``pip install 'pgmt[video]'``; GIF: Pillow), a sole turning green where the clip labels that
+foot in contact; ``--terrain stairs:5`` places it on a tile of the default terrain as a stage-2
+episode places its reference (orange: a label the env drops there), ``--viewer`` shows it in
+MuJoCo's viewer instead. Rendering offscreen needs ``MUJOCO_GL=egl`` (or ``osmesa``) without a
+display.
 """
 
 from __future__ import annotations
@@ -179,6 +185,56 @@ def cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    from pgmt.render.clip import clip_decors, clip_scene, frame_range, render_clip
+    from pgmt.render.gl import RenderUnavailable, check_offscreen, viewer_problem
+    from pgmt.render.renderer import FollowCamera
+    from pgmt.render.video import VideoDependencyError, check_video
+
+    try:  # before any work: no display for the viewer, a file it cannot write, no GL
+        if args.viewer and viewer_problem():
+            raise RenderUnavailable(viewer_problem())
+        if not args.viewer:
+            check_video(args.out, args.fps, args.size)
+            check_offscreen()
+    except (ValueError, RenderUnavailable) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    try:
+        clip = _load_any(args.clip, _config(args))
+    except BAD_FILE_ERRORS as err:
+        print(f"error: {args.clip}: {_one_line(args.clip, err)}", file=sys.stderr)
+        return 2
+    terrain = tile = None
+    camera = FollowCamera(distance_m=args.distance, azimuth_deg=args.azimuth)
+    width, height = args.size
+    try:
+        frames = frame_range(clip, args.start, args.duration)
+        if not args.viewer:  # a processed npz keeps its own rate
+            check_video(args.out, clip.fps, args.size)
+        if args.terrain is not None:
+            from pgmt.render.tiles import pick_tile
+            from pgmt.terrain import TerrainConfig, generate_terrain
+
+            terrain = generate_terrain(TerrainConfig(), seed=args.seed)
+            tile = pick_tile(terrain, *args.terrain, seed=args.seed)
+        if args.viewer:
+            from pgmt.render.viewer import show_frames
+
+            model, shift = clip_scene(clip, frames, terrain, tile, width, height, args.seed)
+            show_frames(model, clip_decors(clip, frames, terrain, shift), clip.fps, camera)
+            return 0
+        path, count = render_clip(clip, args.out, terrain, tile, args.start, args.duration,
+                                  None, width, height, camera, args.seed)  # fmt: skip
+    except (ValueError, RenderUnavailable, VideoDependencyError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(_row(HEADER, WIDTHS))
+    print(_row(_describe(clip), WIDTHS))
+    print(f"video written to {path} ({count} frames at {clip.fps:g} fps)")
+    return 0
+
+
 def _fps_arg(text: str) -> float:
     """``--fps``: a finite frame rate within `FPS_RANGE_HZ` (argparse reports the error)."""
     try:
@@ -198,6 +254,44 @@ def _max_frames_arg(text: str) -> int:
     return value
 
 
+def _replay_arguments(p: argparse.ArgumentParser) -> None:
+    from pgmt.render.cli import positive_arg, size_arg, tile_arg
+
+    p.add_argument("clip", help="processed npz, motion file, or builtin:NAME")
+    p.add_argument("--out", default=None, help="video file to write (.mp4 or .gif)")
+    p.add_argument(
+        "--terrain",
+        type=tile_arg,
+        default=None,
+        metavar="FAMILY:LEVEL",
+        help="place the clip on a tile of the default terrain, e.g. stairs:5",
+    )
+    p.add_argument("--seed", type=int, default=0, help="terrain and placement seed")
+    p.add_argument("--start", type=float, default=0.0, help="start time in the clip (s)")
+    p.add_argument(
+        "--duration",
+        type=positive_arg,
+        default=None,
+        help="seconds to show (default: to the clip's end)",
+    )
+    p.add_argument(
+        "--size",
+        type=size_arg,
+        default=(640, 480),
+        metavar="WxH",
+        help="frame size in pixels (default 640x480)",
+    )
+    p.add_argument(
+        "--azimuth", type=float, default=140.0, help="camera direction about world z (deg)"
+    )
+    p.add_argument("--distance", type=positive_arg, default=3.2, help="camera distance (m)")
+    p.add_argument(
+        "--viewer",
+        action="store_true",
+        help="show the clip in MuJoCo's viewer instead (needs a display)",
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m pgmt.motion", description=__doc__.split("\n\n")[0]
@@ -206,6 +300,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, helptext in (
         ("import", "convert motion files to processed npz"),
         ("show", "plot one clip"),
+        ("replay", "render one clip on the robot to a video, foot contacts coloured"),
     ):
         p = sub.add_parser(name, help=helptext)
         if name == "import":
@@ -217,10 +312,15 @@ def main(argv: list[str] | None = None) -> int:
                 required=True,
                 help="output folder: DIR/<stem>.npz per clip; a repeated stem gets -2, -3, ...",
             )
-        else:
+        elif name == "show":
             p.add_argument("clip", help="processed npz, motion file, or builtin:NAME")
             p.add_argument("--out", required=True, help="PNG file to write")
-        p.add_argument("--fps", type=_fps_arg, default=50.0, help="output frame rate (Hz, 1..1000)")
+        else:
+            _replay_arguments(p)
+        fps_help = "output frame rate (Hz, 1..1000)"
+        if name == "replay":
+            fps_help = "clip frame rate, the video's too (Hz, 1..1000; a GIF: at most 50)"
+        p.add_argument("--fps", type=_fps_arg, default=50.0, help=fps_help)
         p.add_argument(
             "--max-frames",
             type=_max_frames_arg,
@@ -230,7 +330,10 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--tag", default=None, help="behaviour tag for every imported clip")
         p.add_argument("--cache-dir", default=None, help="processing cache folder")
     args = parser.parse_args(argv)
-    return cmd_import(args) if args.command == "import" else cmd_show(args)
+    if args.command == "replay" and args.out is None and not args.viewer:
+        parser.error("replay needs --out FILE.mp4 (or .gif), or --viewer")
+    commands = {"import": cmd_import, "show": cmd_show, "replay": cmd_replay}
+    return commands[args.command](args)
 
 
 if __name__ == "__main__":

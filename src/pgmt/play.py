@@ -1,0 +1,277 @@
+"""Watch a checkpoint's policy: ``python -m pgmt.play CHECKPOINT [--clip NAME] [--terrain
+FAMILY:LEVEL] [--seed S] [--duration S] [--envs C] [--out PATH] [--gif] [--viewer]``.
+
+Rolls the deterministic (mean-action) policy of a training checkpoint in C C-MuJoCo envs on the
+CPU, every env on the chosen clip and terrain tile with its own episode seed (``seed + k``), and
+writes one MP4 per env (a GIF too with ``--gif``) into the checkpoint's run folder
+(``videos/``) or ``--out``: the robot, the reference as a translucent ghost, green soles where a
+foot is in contact (the ghost's: the label it tracks), for stage-2 policies the elevation map
+they observe (cyan; missing cells red) and the terrain encoder's token centres (magenta: the
+learned glimpse locations of ``glimpse``), and the time, body position error and outcome
+(completed or fell). ``--viewer`` shows the first env in MuJoCo's viewer instead (a desktop).
+
+The env is the matched evaluation's (``python -m pgmt.run task=eval``): the trained observation
+layout and randomisation, episodes fixed per env, no recovery starts, the clip's last frame held
+past its end. A stage-1 checkpoint runs on its flat training floor unless ``--terrain`` is
+given; a stage-2 one always runs on the terrain (``flat:0`` by default). Offscreen rendering
+needs an OpenGL context: ``MUJOCO_GL=egl`` (or ``osmesa``) on a machine without a display.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from pgmt.render.cli import positive_arg, size_arg, tile_arg
+from pgmt.render.gl import mujoco_gl_problem, viewer_problem
+from pgmt.render.video import VIDEO_SUFFIXES
+
+
+class PlayError(ValueError):
+    """A request this command cannot carry out; the message names the fix."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m pgmt.play", description=__doc__.split("\n\n")[0])
+    p.add_argument(
+        "checkpoint",
+        help="a training checkpoint (runs/.../checkpoints/iter_*.pt; 'checkpoint=PATH' works too)",
+    )
+    p.add_argument("--clip", default=None, help="clip name in the motion set (default: its first)")
+    p.add_argument(
+        "--terrain",
+        type=tile_arg,
+        default=None,
+        metavar="FAMILY:LEVEL",
+        help="terrain tile, e.g. stairs:5 or flat (default: stage 1 the training "
+        "floor, stage 2 flat:0)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="terrain, tile column and episode seeds (env k: seed + k)",
+    )
+    p.add_argument(
+        "--duration",
+        type=positive_arg,
+        default=None,
+        help="seconds to play (default: the clip from --start, at most 10 s)",
+    )
+    p.add_argument("--start", type=float, default=0.0, help="start time in the clip (s)")
+    p.add_argument("--envs", type=int, default=1, help="envs to run, one video each")
+    p.add_argument(
+        "--motion",
+        default=None,
+        metavar="DATASET",
+        help="motion set instead of the checkpoint's (file, folder, glob, builtin)",
+    )
+    p.add_argument(
+        "--out", default=None, help="output file (.mp4/.gif) or folder (default: RUN/videos/)"
+    )
+    p.add_argument("--gif", action="store_true", help="also write a GIF next to each MP4")
+    p.add_argument(
+        "--fps",
+        type=positive_arg,
+        default=None,
+        help="video frame rate (default: the control rate, 50 Hz)",
+    )
+    p.add_argument(
+        "--size",
+        type=size_arg,
+        default=(640, 480),
+        metavar="WxH",
+        help="frame size in pixels (default 640x480)",
+    )
+    p.add_argument(
+        "--azimuth", type=float, default=140.0, help="camera direction about world z (deg)"
+    )
+    p.add_argument("--distance", type=positive_arg, default=3.2, help="camera distance (m)")
+    p.add_argument(
+        "--viewer",
+        action="store_true",
+        help="show the first env in MuJoCo's viewer instead (needs a display)",
+    )
+    return p
+
+
+def run_dir_of(checkpoint: Path) -> Path:
+    """The run folder of a checkpoint (``RUN/checkpoints/iter_*.pt`` -> ``RUN``)."""
+    parent = checkpoint.resolve().parent
+    return parent.parent if parent.name == "checkpoints" else parent
+
+
+def _load_state(path: Path) -> dict:
+    from pgmt.rl.checkpoint import CorruptCheckpointError, UnsafeCheckpointError, load_checkpoint
+
+    try:
+        state = load_checkpoint(path)
+    except (FileNotFoundError, CorruptCheckpointError, UnsafeCheckpointError) as err:
+        raise PlayError(" ".join(str(err).split())) from None
+    if "config" not in state or "stage" not in state or "model" not in state:
+        raise PlayError(f"{path} is not a pgmt training checkpoint (no stage/config/model)")
+    return state
+
+
+def play_config(state: dict, num_envs: int, horizon_s: float, dataset: str | None = None):
+    """The run config of the play env: the trained one on the CPU with ``num_envs`` envs and
+    the matched evaluation's episode rules (no recovery starts, no adaptive sampling, the
+    clip's last frame held, a time-out 1 s beyond ``horizon_s``), ``dataset`` as the motion
+    set if given."""
+    import dataclasses
+
+    from pgmt.hardware import with_num_envs
+    from pgmt.runconfig import parse_saved
+
+    trained = parse_saved(state["config"])
+    env = dataclasses.replace(
+        trained.env,
+        adaptive_sampling=False,
+        recovery=dataclasses.replace(trained.env.recovery, enabled=False),
+        terminations=dataclasses.replace(
+            trained.env.terminations, horizon_s=horizon_s + 1.0, end_of_clip="hold"
+        ),  # fmt: skip
+    )
+    motion = trained.motion
+    if dataset is not None:
+        motion = dataclasses.replace(motion, dataset=dataset)
+    cfg = dataclasses.replace(trained, device="cpu", backend="mujoco", env=env, motion=motion)
+    return with_num_envs(cfg, num_envs)
+
+
+def _clip_id(motions, name: str | None) -> int:
+    if name is None:
+        return 0
+    names = list(motions.clip_names)
+    if name in names:
+        return names.index(name)
+    shown = ", ".join(names[:12]) + (f", ... ({len(names)} clips)" if len(names) > 12 else "")
+    raise PlayError(f"--clip {name}: no clip of that name in the motion set; it has {shown}")
+
+
+def _outputs(args, run_dir: Path, stem: str) -> list[list[Path]]:
+    """Per env: the video file(s) to write (``--out`` a file, a folder, or ``RUN/videos/``)."""
+    out = Path(args.out) if args.out is not None else run_dir / "videos"
+    if out.suffix.lower() in VIDEO_SUFFIXES:
+        base, kinds = out.with_suffix(""), [out.suffix.lower()]
+    else:
+        base, kinds = out / stem, [".mp4"]
+    if args.gif and ".gif" not in kinds:
+        kinds.append(".gif")
+    tag = (lambda k: f"-env{k}") if args.envs > 1 else (lambda k: "")  # noqa: E731
+    return [[base.with_name(base.name + tag(k) + kind) for kind in kinds] for k in range(args.envs)]
+
+
+def _fix_episodes(env, args, clip: int, start_frame: int, tile) -> None:
+    """Every env's next episode: ``clip`` from ``start_frame``, seed ``args.seed + k``, on
+    ``tile`` = (level, col) when given."""
+    import torch
+
+    n, dev = args.envs, env.device
+    ids = torch.arange(n, device=dev)
+    specs = dict(clip_ids=torch.full((n,), clip, device=dev),
+                 start_frames=torch.full((n,), start_frame, device=dev),
+                 episode_seeds=args.seed + ids)  # fmt: skip
+    if tile is not None:
+        specs.update(terrain_levels=torch.full((n,), tile[0], device=dev),
+                     terrain_cols=torch.full((n,), tile[1], device=dev))  # fmt: skip
+    env.set_episode_specs(ids, **specs)
+
+
+def play(args: argparse.Namespace) -> list:
+    """Build the env and policy of ``args.checkpoint`` and write (or show) the episodes;
+    returns their `pgmt.render.episode.EpisodeSummary` (empty with ``--viewer``)."""
+    import torch
+
+    from pgmt.build import build_env, load_eval_policy, load_motions
+    from pgmt.config import ConfigError
+    from pgmt.motion.formats import MotionFormatError
+    from pgmt.render.episode import render_episodes, render_stride
+    from pgmt.render.gl import check_offscreen
+    from pgmt.render.renderer import FollowCamera
+    from pgmt.render.tiles import pick_tile
+    from pgmt.render.video import check_video
+    from pgmt.robot import load_g1_model
+
+    if args.envs < 1:
+        raise PlayError(f"--envs {args.envs}: run at least 1 env")
+    path = Path(args.checkpoint.removeprefix("checkpoint="))
+    state = _load_state(path)
+    stage, iteration = state["stage"], state.get("iteration", "?")
+    try:
+        motions = load_motions(play_config(state, args.envs, 0.0, args.motion))
+    except (ConfigError, MotionFormatError) as err:
+        hint = "" if args.motion else " (pass --motion DATASET for a motion set found here)"
+        raise PlayError(f"{' '.join(str(err).split())}{hint}") from None
+    clip = _clip_id(motions, args.clip)
+    clip_name, clip_s = motions.clip_names[clip], float(motions.duration_s[clip])
+    if not 0 <= args.start < clip_s:
+        raise PlayError(f"--start {args.start:g}: clip {clip_name} lasts {clip_s:.2f} s")
+    duration = args.duration if args.duration is not None else min(10.0, clip_s - args.start)
+    cfg = play_config(state, args.envs, duration, args.motion)
+    terrain_arg = args.terrain or (("flat", 0) if stage == "inject" else None)
+    if terrain_arg is not None and terrain_arg[1] >= cfg.terrain.num_levels:
+        raise PlayError(f"--terrain {terrain_arg[0]}:{terrain_arg[1]}: the terrain has levels "
+                        f"0..{cfg.terrain.num_levels - 1}")  # fmt: skip
+    where = "floor" if terrain_arg is None else f"{terrain_arg[0]} L{terrain_arg[1]}"
+    stem = f"play-{clip_name}-{where.replace(' ', '')}-seed{args.seed}-iter{iteration}"
+    outputs = _outputs(args, run_dir_of(path), stem)
+    control_dt = float(load_g1_model().opt.timestep) * cfg.env.decimation
+    if not args.viewer:  # before any work: a file that cannot be written, no GL context
+        try:
+            fps = render_stride(control_dt, args.fps)[1]
+            for file in (f for files in outputs for f in files):
+                check_video(file, fps, args.size)
+        except ValueError as err:
+            raise PlayError(str(err)) from None
+        check_offscreen()
+
+    torch.set_num_threads(1)  # the physics and the GL rasteriser share the cores
+    env = build_env(cfg, "inject" if terrain_arg is not None else "pretrain", motions, args.seed)
+    tile = None
+    if terrain_arg is not None:
+        try:
+            tile = pick_tile(env.terrain, *terrain_arg, seed=args.seed)
+        except ValueError as err:
+            raise PlayError(f"--terrain {terrain_arg[0]}:{terrain_arg[1]}: {err}") from None
+    _fix_episodes(env, args, clip, round(args.start * motions.fps), tile)
+    policy = load_eval_policy(state, env)
+    steps = max(1, round(duration / env.dt))
+    camera = FollowCamera(distance_m=args.distance, azimuth_deg=args.azimuth)
+    titles = [f"{clip_name} | {where} | seed {args.seed + k} | {stage} iter {iteration}"
+              for k in range(args.envs)]  # fmt: skip
+    threshold = cfg.eval.contact_force_threshold_n
+    if args.viewer:
+        from pgmt.render.viewer import view_episode
+
+        view_episode(env, policy, steps, titles[0], args.fps, camera, threshold)
+        return []
+    width, height = args.size
+    return render_episodes(env, policy, steps, outputs, titles=titles, width=width,
+                           height=height, fps=args.fps, camera=camera,
+                           contact_force_threshold_n=threshold)  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    # before anything imports MuJoCo: it refuses an unknown MUJOCO_GL with a traceback
+    problem = mujoco_gl_problem() or (viewer_problem() if args.viewer else None)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    from pgmt.render.gl import RenderUnavailable
+    from pgmt.render.video import VideoDependencyError
+
+    try:
+        summaries = play(args)
+    except (PlayError, RenderUnavailable, VideoDependencyError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    for s in summaries:
+        print(f"env {s.env_id}: {s.status()} -> {', '.join(str(p) for p in s.paths)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
