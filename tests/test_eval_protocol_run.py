@@ -147,3 +147,30 @@ def test_a_family_whose_terrain_the_references_hardly_meet_is_refused(trained, t
     with pytest.raises(ValueError, match=r"hardly meet the terrain of \['boxes'\]"):
         run(cfg, tmp_path / "refused")
     assert not (tmp_path / "refused" / "eval_result.json").exists()
+
+
+def test_the_worst_and_best_episodes_replay_exactly_as_videos(trained, tmp_path, monkeypatch):
+    import imageio.v3 as iio
+
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    cfg = _compose([
+        "train=smoke", "task=eval", f"checkpoint={trained['seed0']}", "eval.horizon_s=1.0",
+        "eval.episodes_per_cell=2", "eval.batch_size=8", f"cache_dir={tmp_path}/cache",
+        "eval.videos=2", "eval.video_s=1.0",
+    ])  # fmt: skip
+    run(cfg, tmp_path)
+    result = json.loads((tmp_path / "eval_result.json").read_text())
+    videos, episodes = result["videos"], result["episodes"]
+    assert [v["rank"] for v in videos] == ["worst-0", "worst-1", "best-0", "best-1"]
+    lengths = episodes["length_steps"]
+    worst, best = videos[0]["episode"], videos[2]["episode"]
+    assert lengths[worst] == min(lengths) and lengths[best] >= max(
+        lengths[v["episode"]] for v in videos[:2]
+    )  # fmt: skip
+    for v in videos:  # the replay is the evaluated episode: same length, outcome and error
+        row = v["episode"]
+        assert v["steps"] - v["fell"] == lengths[row]  # a video counts the step it fell in
+        assert v["fell"] == episodes["terminated_early"][row]
+        assert v["body_pos_err_mean_m"] == pytest.approx(episodes["body_pos_err_m"][row], rel=1e-4)
+        frames = iio.imread(v["file"])
+        assert frames.shape[0] >= lengths[row] + 1 and frames.shape[1:] == (480, 640, 3)

@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 import yaml
@@ -196,6 +197,20 @@ def test_main_command_line_trains_and_writes_its_run_folder(tmp_path):
     assert (tmp_path / "learning_curve.png").is_file()
     records = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
     assert records[-1]["iteration"] == 1 and records[-1]["stage"] == "pretrain"
+
+
+def test_a_training_run_ends_with_a_video_of_its_policy(tmp_path, monkeypatch):
+    import imageio.v3 as iio
+
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    cfg = _compose(["train=smoke", "video_s=0.4", f"cache_dir={tmp_path}/cache"])
+    summary = run(cfg, tmp_path)
+    frames = iio.imread(summary["video"])
+    assert Path(summary["video"]) == tmp_path / "videos" / "final.mp4"
+    # 0.4 s at the 50-Hz control rate: the start and 20 steps (fewer if it fell), then the last
+    # frame held 1 s with the outcome
+    assert 50 < frames.shape[0] <= 21 + 50 and frames.shape[1:] == (240, 320, 3)
+    assert np.abs(frames[0].astype(int) - frames[10].astype(int)).mean() > 0.5  # it moves
 
 
 @pytest.mark.parametrize(("device", "backend"), [("cpu", "gloo"), ("auto", None)])

@@ -5,6 +5,7 @@ backend: mujoco
 num_envs: 4
 iteration_cap: 1
 cpu_budget_minutes: null
+video_s: 0  # the end-of-run video has its own test
 cache_dir: ${hydra:runtime.output_dir}/cache
 results_dir: ${hydra:runtime.output_dir}/results
 trainer:

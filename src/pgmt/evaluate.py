@@ -126,6 +126,13 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
     result["protocol"]["excluded_clips"] = [
         n for n, ok in zip(motions.clip_names, long_enough.tolist(), strict=True) if not ok
     ]
+    if ev.videos > 0:
+        from pgmt.eval.videos import write_episode_videos
+
+        result["videos"] = write_episode_videos(
+            env, policy, specs, start_frames, tile_cols, metrics, ev.videos,
+            min(ev.video_s, ev.horizon_s), run_dir / "videos", ev.contact_force_threshold_n,
+        )  # fmt: skip
     result["motion_set"] = motion_set_record(cfg, motions)
     result["reference_coverage"] = {"sigma": SIGMA_WARN, "clips": [c.as_dict() for c in coverage]}
     path = write_result(result, run_dir / ev.result_name)

@@ -253,6 +253,20 @@ def play(args: argparse.Namespace) -> list:
                            contact_force_threshold_n=threshold)  # fmt: skip
 
 
+def final_video(checkpoint: Path, seconds: float, out: Path) -> list:
+    """A ``seconds``-long 320x240 video of ``checkpoint``'s policy on its motion set's first
+    clip (a stage-1 policy on its training floor, a stage-2 one on flat level 0) at ``out``,
+    as ``python -m pgmt.play`` makes it; the summaries of `play`."""
+    import torch
+
+    argv = [str(checkpoint), "--duration", f"{seconds:g}", "--out", str(out), "--size", "320x240"]
+    threads = torch.get_num_threads()
+    try:
+        return play(build_parser().parse_args(argv))
+    finally:
+        torch.set_num_threads(threads)  # play renders on one thread; the caller goes on
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     # before anything imports MuJoCo: it refuses an unknown MUJOCO_GL with a traceback

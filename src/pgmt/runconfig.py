@@ -69,6 +69,10 @@ class RunConfig:
     """Upper bound on every stage's iterations, over what rows set (``train=smoke``: 1)."""
     cpu_budget_minutes: float | None = 4.0
     """Wall-clock budget per training stage when the run is on the CPU (None: no budget)."""
+    video_s: float = 3.0
+    """Seconds of the video of the final policy a training run ends with (``videos/final.mp4``
+    in the run folder, `pgmt.play.final_video`; extra ``video``, a renderer: ``MUJOCO_GL=egl``
+    without a display; 0: none). A missing renderer or package only warns."""
     evaluate: bool = False
     """After training, evaluate the final policy on the matched protocol (rows set this)."""
     checkpoint: str | None = None
@@ -198,7 +202,7 @@ def parse_saved(mapping: Mapping[str, Any]) -> RunConfig:
 EXECUTION_KEYS: tuple[str, ...] = (
     # what to do and where: the task, the files around the run, budgets and caps
     "task", "row", "evaluate", "checkpoint", "pretrain_checkpoint", "cache_dir", "results_dir",
-    "cpu_budget_minutes", "iteration_cap", "iterations", "eval", "resume_with_changes",
+    "cpu_budget_minutes", "iteration_cap", "iterations", "eval", "resume_with_changes", "video_s",
     # the machine: which device and backend compute the same physics and network
     "device", "backend", "cuda_alloc_conf", "sim.backend", "sim.device", "sim.nthread",
     "sim.use_cuda_graph", "env.backend", "env.device",

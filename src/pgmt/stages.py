@@ -256,9 +256,28 @@ def _run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
         return {}
     summary["checkpoint"] = str(final)
     summary["stopped_by"] = stopped_by
+    if cfg.video_s > 0:
+        video = _final_video(final, cfg.video_s, run_dir / "videos" / "final.mp4")
+        if video is not None:
+            summary["video"] = str(video)
     if cfg.evaluate:
         summary["result"] = str(_evaluate_locked(cfg, final, run_dir, motions))
     return summary
+
+
+def _final_video(checkpoint: Path, seconds: float, out: Path) -> Path | None:
+    """The end-of-run video (`pgmt.play.final_video`), or None with a warning saying why."""
+    from pgmt.play import PlayError, final_video
+    from pgmt.render.gl import RenderUnavailable
+    from pgmt.render.video import VideoDependencyError
+
+    try:
+        final_video(checkpoint, seconds, out)
+    except (PlayError, RenderUnavailable, VideoDependencyError) as err:
+        log.warning("no end-of-run video: %s", err)
+        return None
+    log.info("the final policy on video: %s", out)
+    return out
 
 
 def _evaluate_locked(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions) -> Path:

@@ -31,6 +31,11 @@ class EvalConfig:
     """A non-flat family whose episodes' median share of reference frames with a foot on
     non-flat ground (`pgmt.envs.placement`) lies below this is refused before any episode
     runs: its terrain would hardly be met (in-place clips, a platform under the path)."""
+    videos: int = 0
+    """After the protocol, replay its ``videos`` worst and ``videos`` best episodes as MP4s
+    in the run folder's ``videos/`` (extra ``video``; a missing renderer only warns)."""
+    video_s: float = 10.0
+    """Seconds of each of those videos (from the episode's start, at most the horizon)."""
     held_frames: bool = False
     """False: every episode's reference moves for the whole horizon: start frames leave at
     least ``horizon_s`` of clip, and clips shorter than that are left out (an error if none is
@@ -44,6 +49,9 @@ class EvalConfig:
             raise ValueError(f"horizon_s={self.horizon_s} must be > 0")
         if not self.families or not self.levels:
             raise ValueError("families and levels must be non-empty")
+        if self.videos < 0 or self.video_s <= 0:
+            raise ValueError(f"eval.videos={self.videos} must be >= 0 and eval.video_s="
+                             f"{self.video_s} > 0")  # fmt: skip
 
     @property
     def num_episodes(self) -> int:
