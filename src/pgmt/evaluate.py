@@ -127,7 +127,7 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
         n for n, ok in zip(motions.clip_names, long_enough.tolist(), strict=True) if not ok
     ]
     if ev.videos > 0:
-        from pgmt.eval.videos import write_episode_videos
+        from pgmt.render.eval_videos import write_episode_videos
 
         result["videos"] = write_episode_videos(
             env, policy, specs, start_frames, tile_cols, metrics, ev.videos,
