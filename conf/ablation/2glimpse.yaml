@@ -5,5 +5,4 @@ stage: inject
 evaluate: true
 model:
   terrain:
-    encoder: glimpse
     num_glimpses: 2

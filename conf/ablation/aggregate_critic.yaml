@@ -6,6 +6,3 @@ stage: inject
 evaluate: true
 model:
   critic_type: aggregate
-  terrain:
-    encoder: glimpse
-    num_glimpses: 4

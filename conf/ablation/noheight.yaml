@@ -7,4 +7,3 @@ evaluate: true
 model:
   terrain:
     encoder: none
-    num_glimpses: 4

@@ -3,7 +3,3 @@
 row: ours
 stage: inject
 evaluate: true
-model:
-  terrain:
-    encoder: glimpse
-    num_glimpses: 4

@@ -48,6 +48,21 @@ back-left, back-right. With 5x5 crops at 0.1 m the four crops tile the central 0
 where the feet stand and land during walking."""
 
 TERRAIN_ENCODER_KINDS = ("glimpse", "fixed", "cnn", "none")
+# Terrain encoder defaults, shared by the module configs and `PolicyTerrainConfig`
+NUM_GLIMPSES = 4
+"""N_g: glimpse locations, one terrain token each"""
+CROP_SIZE = 5
+"""crop samples per side"""
+CROP_SPACING_M = 0.1
+"""spacing of crop samples (m)"""
+MAX_OFFSET_M = 0.8
+"""bound on |x| and |y| of a glimpse centre (m); 0.8 keeps a 5x5 crop at 0.1 m inside the map"""
+SELECTOR_HIDDEN = (256, 128)
+"""hidden widths of the glimpse position selector MLP"""
+TOKEN_HIDDEN = (64,)
+"""hidden widths of the token MLP over [crop, centre]"""
+CNN_CHANNELS = (16, 32)
+"""output channels of the `cnn` encoder's two stride-2 convolutions"""
 
 
 @dataclass
@@ -100,7 +115,7 @@ class GlimpseEncoderConfig:
     _target_: str = "pgmt.models.terrain.GlimpseTerrainEncoder"
     token_dim: int = TOKEN_DIM
     """width of each terrain token"""
-    num_glimpses: int = 4
+    num_glimpses: int = NUM_GLIMPSES
     """N_g: glimpse locations (= tokens)"""
     obs_token_dim: int = TOKEN_DIM
     """width of s_hist (selector input)"""
@@ -112,15 +127,15 @@ class GlimpseEncoderConfig:
     """elevation map cells per side"""
     map_resolution_m: float = MAP_RESOLUTION_M
     """elevation map cell spacing (m)"""
-    crop_size: int = 5
+    crop_size: int = CROP_SIZE
     """crop samples per side"""
-    crop_spacing_m: float = 0.1
+    crop_spacing_m: float = CROP_SPACING_M
     """spacing of crop samples (m)"""
-    max_offset_m: float = 0.8
+    max_offset_m: float = MAX_OFFSET_M
     """bound on |x| and |y| of a glimpse centre (m); 0.8 keeps a 5x5 crop at 0.1 m inside the map"""
-    selector_hidden_dims: list[int] = field(default_factory=lambda: [256, 128])
+    selector_hidden_dims: list[int] = field(default_factory=lambda: list(SELECTOR_HIDDEN))
     """hidden widths of the position selector MLP"""
-    token_hidden_dims: list[int] = field(default_factory=lambda: [64])
+    token_hidden_dims: list[int] = field(default_factory=lambda: list(TOKEN_HIDDEN))
     """hidden widths of the token MLP over [crop, centre]"""
     activation: str = ACTIVATION
     """MLP non-linearity"""
@@ -148,11 +163,11 @@ class FixedEncoderConfig:
     """elevation map cells per side"""
     map_resolution_m: float = MAP_RESOLUTION_M
     """elevation map cell spacing (m)"""
-    crop_size: int = 5
+    crop_size: int = CROP_SIZE
     """crop samples per side"""
-    crop_spacing_m: float = 0.1
+    crop_spacing_m: float = CROP_SPACING_M
     """spacing of crop samples (m)"""
-    token_hidden_dims: list[int] = field(default_factory=lambda: [64])
+    token_hidden_dims: list[int] = field(default_factory=lambda: list(TOKEN_HIDDEN))
     """hidden widths of the token MLP over [crop, centre]"""
     activation: str = ACTIVATION
     """MLP non-linearity"""
@@ -169,7 +184,7 @@ class CnnEncoderConfig:
     """elevation map cells per side"""
     map_resolution_m: float = MAP_RESOLUTION_M
     """elevation map cell spacing (m)"""
-    channels: list[int] = field(default_factory=lambda: [16, 32])
+    channels: list[int] = field(default_factory=lambda: list(CNN_CHANNELS))
     """output channels of the two stride-2 convolutions"""
     activation: str = ACTIVATION
     """non-linearity"""
@@ -219,23 +234,23 @@ class PolicyTerrainConfig:
 
     encoder: str = "glimpse"
     """glimpse, fixed, cnn or none (NoHeight: the glimpse encoder fed a zero map)"""
-    num_glimpses: int = 4
+    num_glimpses: int = NUM_GLIMPSES
     """N_g for glimpse / none"""
-    max_offset_m: float = 0.8
+    max_offset_m: float = MAX_OFFSET_M
     """bound on |x|, |y| of a glimpse centre (m)"""
-    crop_size: int = 5
+    crop_size: int = CROP_SIZE
     """crop samples per side"""
-    crop_spacing_m: float = 0.1
+    crop_spacing_m: float = CROP_SPACING_M
     """crop sample spacing (m)"""
-    selector_hidden_dims: list[int] = field(default_factory=lambda: [256, 128])
+    selector_hidden_dims: list[int] = field(default_factory=lambda: list(SELECTOR_HIDDEN))
     """position selector MLP hidden widths"""
-    token_hidden_dims: list[int] = field(default_factory=lambda: [64])
+    token_hidden_dims: list[int] = field(default_factory=lambda: list(TOKEN_HIDDEN))
     """token MLP hidden widths (glimpse, fixed, none)"""
     fixed_locations_m: list[list[float]] = field(
         default_factory=lambda: [list(p) for p in FIXED_GLIMPSE_LOCATIONS_M]
     )
     """`fixed` crop centres (m, robot frame)"""
-    cnn_channels: list[int] = field(default_factory=lambda: [16, 32])
+    cnn_channels: list[int] = field(default_factory=lambda: list(CNN_CHANNELS))
     """`cnn` convolution channels"""
     gate: str = "scheduled"
     """How the terrain tokens enter the IFM: ``scheduled`` (the gate on their attention weights
