@@ -129,7 +129,7 @@ def load_eval_policy(state: dict[str, Any], env):
     """The deterministic, normalised actor of a training checkpoint, its inputs sized from
     ``env`` (an env of the protocol: stage 2's observations, which hold stage 1's)."""
     from pgmt.models import build_policy
-    from pgmt.models.config import STAGE1_GROUPS, STAGE2_GROUPS
+    from pgmt.reward_groups import STAGE1_GROUPS, STAGE2_GROUPS
     from pgmt.rl.normalizer import NormalizedModule, ObservationNormalizer
 
     stage = state["stage"]

@@ -157,7 +157,7 @@ def _train_stage(
 
         def load_stage1(model, state):
             from pgmt.models import build_policy
-            from pgmt.models.config import STAGE1_GROUPS
+            from pgmt.reward_groups import STAGE1_GROUPS
 
             stage1_cfg = dataclasses.replace(
                 policy.cfg, perception=False, reward_groups=list(STAGE1_GROUPS)

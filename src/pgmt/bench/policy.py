@@ -26,7 +26,8 @@ from torch.autograd.graph import saved_tensors_hooks
 
 from pgmt.bench.env import _sync
 from pgmt.bench.scale import format_table
-from pgmt.models.config import STAGE1_GROUPS, STAGE2_GROUPS, TERRAIN_ENCODER_KINDS
+from pgmt.models.config import TERRAIN_ENCODER_KINDS
+from pgmt.reward_groups import STAGE1_GROUPS, STAGE2_GROUPS
 
 MIB = 2**20
 COLUMNS: tuple[tuple[str, str, str], ...] = (  # (row key, heading, format)

@@ -13,10 +13,9 @@ from typing import Any
 
 from pgmt import robot
 from pgmt.envs.placement import PlacementConfig
+from pgmt.reward_groups import STAGE1_GROUPS, STAGE2_GROUPS
 
 STAGES = ("pretrain", "inject")
-REWARD_GROUPS_PRETRAIN = ("upper", "lower", "aux")
-REWARD_GROUPS_INJECT = ("upper", "lower", "terrain", "aux")
 
 
 @dataclass
@@ -270,4 +269,4 @@ class EnvConfig:
     @property
     def reward_groups(self) -> tuple[str, ...]:
         """Group names in column order of the ``[N, G]`` reward."""
-        return REWARD_GROUPS_PRETRAIN if self.stage == "pretrain" else REWARD_GROUPS_INJECT
+        return STAGE1_GROUPS if self.stage == "pretrain" else STAGE2_GROUPS

@@ -19,6 +19,7 @@ from torch import Tensor
 from pgmt import rotations as R
 from pgmt.envs.config import RewardConfig
 from pgmt.envs.state import TrackingState
+from pgmt.reward_groups import STAGE2_GROUPS
 
 RewardFn = Callable[..., Tensor]
 
@@ -337,7 +338,7 @@ class RewardManager:
         for name, term in cfg.terms.items():
             if name not in REWARD_TERMS:
                 raise ValueError(f"unknown reward term {name!r}; known: {sorted(REWARD_TERMS)}")
-            if term.group not in ("upper", "lower", "terrain", "aux"):
+            if term.group not in STAGE2_GROUPS:
                 raise ValueError(
                     f"reward term {name!r} has group {term.group!r}; "
                     "use upper, lower, terrain or aux"

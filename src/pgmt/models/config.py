@@ -12,6 +12,8 @@ import importlib
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from pgmt.reward_groups import STAGE1_GROUPS
+
 # Observation layout facts (DESIGN §3); the env owns them, the policy checks them at build time.
 OBS_DIM = 96
 """width of one proprioception frame o_t (features)"""
@@ -40,8 +42,6 @@ ACTIVATION = "elu"
 """MLP non-linearity: one of elu, relu, tanh, silu, gelu"""
 ACTOR_HIDDEN = (512, 256, 128)
 CRITIC_HIDDEN = (512, 256, 128)
-STAGE1_GROUPS = ("upper", "lower", "aux")
-STAGE2_GROUPS = ("upper", "lower", "terrain", "aux")
 FIXED_GLIMPSE_LOCATIONS_M = ((0.2, 0.2), (0.2, -0.2), (-0.2, 0.2), (-0.2, -0.2))
 """`fixed` encoder's crop centres (x forward, y left; m, robot frame): front-left, front-right,
 back-left, back-right. With 5x5 crops at 0.1 m the four crops tile the central 0.8 m x 0.8 m,

@@ -33,11 +33,12 @@ from torch import nn
 from torchrl.modules import IndependentNormal, ProbabilisticActor
 
 from pgmt.config import from_mapping
-from pgmt.models.config import STAGE2_GROUPS, PolicyConfig, PolicyTerrainConfig, build_module
+from pgmt.models.config import PolicyConfig, PolicyTerrainConfig, build_module
 from pgmt.models.heads import ActorHead, CriticHead
 from pgmt.models.history import HistoryAttention
 from pgmt.models.intent import IntentFusion
 from pgmt.models.terrain import TerrainEncoder
+from pgmt.reward_groups import STAGE2_GROUPS
 
 OBS_PROPRIO = ("obs", "proprio")
 OBS_HISTORY = ("obs", "history")
