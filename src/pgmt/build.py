@@ -125,6 +125,13 @@ def load_motions(cfg: RunConfig):
     return MotionLibrary.from_config(cfg.motion, device=cfg.device)
 
 
+def checkpoint_priv_dim(state: dict[str, Any]) -> int:
+    """Width P of the privileged observation a checkpoint's critic reads (its first layer takes
+    [privileged, s_int])."""
+    backbone = state["model"]["critic_head.backbone.0.weight"]  # [hidden, P + D]
+    return int(backbone.shape[1]) - parse_saved(state["config"]).model.token_dim
+
+
 def load_eval_policy(state: dict[str, Any], env):
     """The deterministic, normalised actor of a training checkpoint, its inputs sized from
     ``env`` (an env of the protocol: stage 2's observations, which hold stage 1's)."""
@@ -136,10 +143,9 @@ def load_eval_policy(state: dict[str, Any], env):
     trained = parse_saved(state["config"])
     # the protocol's env is a stage-2 env for every checkpoint: a stage-1 policy ignores its
     # map, and its critic (unused here, but in the state dict) keeps its own width and groups
-    backbone = state["model"]["critic_head.backbone.0.weight"]  # [hidden, P + D]
     model_cfg = dataclasses.replace(
         sized_to_env(trained.model, env, trained.elevation.resolution_m),
-        priv_dim=int(backbone.shape[1]) - trained.model.token_dim,
+        priv_dim=checkpoint_priv_dim(state),
         perception=stage == "inject",
         reward_groups=list(STAGE2_GROUPS if stage == "inject" else STAGE1_GROUPS),
     )

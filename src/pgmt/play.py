@@ -23,7 +23,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from pgmt.render.cli import positive_arg, size_arg, tile_arg
+from pgmt.render.cli import add_view_arguments, positive_arg, tile_arg
 from pgmt.render.gl import mujoco_gl_problem, viewer_problem
 from pgmt.render.video import VIDEO_SUFFIXES
 
@@ -77,22 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="video frame rate (default: the control rate, 50 Hz)",
     )
-    p.add_argument(
-        "--size",
-        type=size_arg,
-        default=(640, 480),
-        metavar="WxH",
-        help="frame size in pixels (default 640x480)",
-    )
-    p.add_argument(
-        "--azimuth", type=float, default=140.0, help="camera direction about world z (deg)"
-    )
-    p.add_argument("--distance", type=positive_arg, default=3.2, help="camera distance (m)")
-    p.add_argument(
-        "--viewer",
-        action="store_true",
-        help="show the first env in MuJoCo's viewer instead (needs a display)",
-    )
+    add_view_arguments(p, "show the first env in MuJoCo's viewer instead (needs a display)")
     return p
 
 

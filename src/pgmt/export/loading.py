@@ -13,6 +13,7 @@ import torch
 from torchrl.data import Composite, Unbounded
 
 from pgmt import robot
+from pgmt.build import checkpoint_priv_dim
 from pgmt.envs import observations as ob
 from pgmt.rl.checkpoint import load_checkpoint
 from pgmt.rl.normalizer import NormalizedModule
@@ -71,10 +72,8 @@ def observation_shapes(state: dict[str, Any]) -> dict[str, tuple[int, ...]]:
     size; the privileged width read off the critic's first layer. Checked against the
     normaliser's statistics where the checkpoint has them."""
     trained = parse_saved(state["config"])
-    backbone = state["model"]["critic_head.backbone.0.weight"]  # [hidden, P + D]
     shapes = ob.observation_shapes(
-        trained.env.history_len, trained.env.num_future,
-        int(backbone.shape[1]) - trained.model.token_dim,
+        trained.env.history_len, trained.env.num_future, checkpoint_priv_dim(state),
         trained.elevation.size if state["stage"] == "inject" else None,
     )  # fmt: skip
     for name, value in (state.get("normalizer") or {}).items():

@@ -255,7 +255,7 @@ def _max_frames_arg(text: str) -> int:
 
 
 def _replay_arguments(p: argparse.ArgumentParser) -> None:
-    from pgmt.render.cli import positive_arg, size_arg, tile_arg
+    from pgmt.render.cli import add_view_arguments, positive_arg, tile_arg
 
     p.add_argument("clip", help="processed npz, motion file, or builtin:NAME")
     p.add_argument("--out", default=None, help="video file to write (.mp4 or .gif)")
@@ -274,22 +274,7 @@ def _replay_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         help="seconds to show (default: to the clip's end)",
     )
-    p.add_argument(
-        "--size",
-        type=size_arg,
-        default=(640, 480),
-        metavar="WxH",
-        help="frame size in pixels (default 640x480)",
-    )
-    p.add_argument(
-        "--azimuth", type=float, default=140.0, help="camera direction about world z (deg)"
-    )
-    p.add_argument("--distance", type=positive_arg, default=3.2, help="camera distance (m)")
-    p.add_argument(
-        "--viewer",
-        action="store_true",
-        help="show the clip in MuJoCo's viewer instead (needs a display)",
-    )
+    add_view_arguments(p, "show the clip in MuJoCo's viewer instead (needs a display)")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -28,6 +28,17 @@ def tile_arg(text: str) -> tuple[str, int]:
         raise argparse.ArgumentTypeError(str(err)) from None
 
 
+def add_view_arguments(p: argparse.ArgumentParser, viewer_help: str) -> None:
+    """``--size``, ``--azimuth``, ``--distance`` and ``--viewer`` (``viewer_help``: what the
+    viewer shows), the same for every rendering command."""
+    p.add_argument("--size", type=size_arg, default=(640, 480), metavar="WxH",
+                   help="frame size in pixels (default 640x480)")  # fmt: skip
+    p.add_argument("--azimuth", type=float, default=140.0,
+                   help="camera direction about world z (deg)")  # fmt: skip
+    p.add_argument("--distance", type=positive_arg, default=3.2, help="camera distance (m)")
+    p.add_argument("--viewer", action="store_true", help=viewer_help)
+
+
 def positive_arg(text: str) -> float:
     """A finite number > 0."""
     try:
