@@ -90,21 +90,29 @@ def proprio(
     return out
 
 
-def proprio_part_vector(per_part: dict[str, float]) -> Tensor:
-    """``[96]``: each named part of o_t (`PROPRIO_SLICES`) filled with its value, 0 elsewhere
+MEASURED = slice(0, PROPRIO_SLICES["prev_action"].start)
+"""the parts of o_t read from the robot's sensors (noise and encoder bias apply to them); the
+previous action is the policy's own output"""
+MEASURED_PARTS = tuple(n for n, s in PROPRIO_SLICES.items() if s.stop <= MEASURED.stop)
+
+
+def measured_part_vector(per_part: dict[str, float]) -> Tensor:
+    """``[67]`` over `MEASURED`: each named part filled with its value, 0 elsewhere
     (per-element scales of the observation noise, say)."""
-    out = torch.zeros(PROPRIO_DIM)
+    out = torch.zeros(MEASURED.stop)
     for part, value in per_part.items():
-        if part not in PROPRIO_SLICES:
-            raise ValueError(f"{part!r} is no part of the proprioception: {list(PROPRIO_SLICES)}")
+        if part not in MEASURED_PARTS:
+            raise ValueError(f"{part!r} is no measured part of the proprioception: "
+                             f"{list(MEASURED_PARTS)}")  # fmt: skip
         out[PROPRIO_SLICES[part]] = value
     return out
 
 
-def on_proprio_part(part: str, values: Tensor) -> Tensor:
-    """``values [M, width of part]`` placed on ``part`` of a ``[M, 96]`` vector of zeros."""
+def on_measured_part(part: str, values: Tensor) -> Tensor:
+    """``values [M, width of part]`` placed on ``part`` of a ``[M, 67]`` (`MEASURED`) zero
+    vector."""
     sl = PROPRIO_SLICES[part]
-    return torch.nn.functional.pad(values, (sl.start, PROPRIO_DIM - sl.stop))
+    return torch.nn.functional.pad(values, (sl.start, MEASURED.stop - sl.stop))
 
 
 def reference_frames(

@@ -125,7 +125,7 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
             [list(robot.BODY_NAMES).index(b) for b in cfg.randomization.com_bodies],
             dtype=torch.long, device=device,
         )  # fmt: skip
-        self._noise_scale = ob.proprio_part_vector(cfg.randomization.obs_noise).to(device)  # [96]
+        self._noise_scale = ob.measured_part_vector(cfg.randomization.obs_noise).to(device)  # [67]
 
         # terrain (stage 2) -------------------------------------------------------------------
         self.terrain = terrain
@@ -239,7 +239,7 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
         self._action_bad = torch.zeros(n, dtype=torch.bool, device=device)  # this step's action
         self._obs_bad = torch.zeros(n, dtype=torch.bool, device=device)  # the last observation
         self._nonfinite = torch.zeros(n, dtype=torch.bool, device=device)  # ended non-finite
-        self._proprio_bias = torch.zeros(n, ob.PROPRIO_DIM, **f32)  # the encoder bias, on joint_pos
+        self._measured_bias = torch.zeros(n, ob.MEASURED.stop, **f32)  # encoder bias on joint_pos
         self._episode_block = torch.zeros(n, len(FAMILIES) + 3, **f32)
         self.history = ob.HistoryBuffer(n, cfg.history_len, ob.PROPRIO_DIM, device)
         self.episode_return = torch.zeros(n, len(self.reward_groups), **f32)
@@ -614,9 +614,10 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
         anchor_ori = ob.anchor_ori_6d_from_matrices(rot, self._ref.root_rot_w)
         proprio = ob.proprio(anchor_ori, sim.qvel[:, 3:6], state.joint_pos - self._default_q,
                              state.joint_vel, self.prev_action)  # [N, 96]  # fmt: skip
-        if self.cfg.randomization.enabled:  # the noise scale is 0 on the previous action
+        if self.cfg.randomization.enabled:  # on what the sensors read, not the previous action
             noise = rnd.observation_noise(self.episode_seed, self.step_count, self._noise_scale)
-            proprio = proprio + noise + self._proprio_bias
+            m = ob.MEASURED
+            proprio[:, m] = proprio[:, m] + noise + self._measured_bias  # a fresh tensor
         obs_bad = ~torch.isfinite(proprio).all(-1)
         proprio = torch.nan_to_num(proprio, nan=0.0, posinf=0.0, neginf=0.0)  # history stays clean
         if reset_sel is not None and is_mask(reset_sel):
@@ -766,7 +767,7 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
                              self.dt)  # fmt: skip
         put(self.action_delay, sel, d.action_delay.clamp(0, self.action_ring.shape[1] - 1))
         put(self.encoder_bias, sel, d.encoder_bias)
-        put(self._proprio_bias, sel, ob.on_proprio_part("joint_pos", d.encoder_bias))
+        put(self._measured_bias, sel, ob.on_measured_part("joint_pos", d.encoder_bias))
         put(self.push_interval, sel, d.push_interval)
         if rz.enabled:
             put(self.friction, sel, d.friction)
