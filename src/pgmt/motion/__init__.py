@@ -9,7 +9,11 @@ Typical use::
     ref = lib.query_future(clip_ids, frames, num_future=5)   # fields [N, K, ...]
 
 Processed clips are npz files with the mjlab/BeyondMimic keys plus pgmt's (`pgmt.motion.cache`).
+Reading and processing need numpy and MuJoCo only; the torch parts (library, sampler) load on
+first use, so the torch-free tools (`pgmt.sim2sim`) can import this package.
 """
+
+import importlib
 
 from pgmt.motion.cache import load_clip, load_processed, save_processed
 from pgmt.motion.config import ContactConfig, MotionConfig, SamplerConfig, ValidationConfig
@@ -20,9 +24,20 @@ from pgmt.motion.formats import (
     read_clip,
     resolve_dataset,
 )
-from pgmt.motion.library import MotionFrame, MotionLibrary, load_dataset
 from pgmt.motion.process import ProcessedClip, process_clip
-from pgmt.motion.sampler import AdaptiveSampler
+
+_TORCH_PARTS = {
+    "MotionFrame": "pgmt.motion.library",
+    "MotionLibrary": "pgmt.motion.library",
+    "load_dataset": "pgmt.motion.library",
+    "AdaptiveSampler": "pgmt.motion.sampler",
+}
+
+
+def __getattr__(name: str):
+    if name in _TORCH_PARTS:
+        return getattr(importlib.import_module(_TORCH_PARTS[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def builtin_clips(cfg: MotionConfig | None = None) -> list[ProcessedClip]:

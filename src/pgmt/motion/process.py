@@ -15,9 +15,8 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
-import torch
 
-from pgmt import rotations as rot
+from pgmt import quat_np as rot
 from pgmt.motion.config import ContactConfig, MotionConfig, ValidationConfig, check_fps
 from pgmt.motion.formats import NUM_JOINTS, MotionFormatError, RawClip
 from pgmt.robot import sole_points
@@ -229,7 +228,7 @@ def validate_and_repair(raw: RawClip, info: RobotInfo, cfg: ValidationConfig) ->
             f"root quaternion sign flips between {flips.size} frame pairs (first: frames "
             f"{flips[0]}-{flips[0] + 1}); made continuous"
         )
-        raw.root_quat_w = rot.quat_make_continuous(torch.from_numpy(raw.root_quat_w)).numpy()
+        raw.root_quat_w = rot.quat_make_continuous(raw.root_quat_w)
     check_physical(raw, info, cfg)
     # Bodies the file carried must match FK through our model
     if raw.body_pos_w is not None:
@@ -501,11 +500,7 @@ def resample(
     i0 = np.clip(np.floor(x + 1e-9).astype(int), 0, T - 2)
     a = np.clip(x - i0, 0.0, 1.0)
     lerp = lambda v: v[i0] * (1 - a)[:, None] + v[i0 + 1] * a[:, None]  # noqa: E731
-    q = rot.quat_slerp(
-        torch.from_numpy(root_quat_w[i0]),
-        torch.from_numpy(root_quat_w[i0 + 1]),
-        torch.from_numpy(a),
-    ).numpy()
+    q = rot.quat_slerp(root_quat_w[i0], root_quat_w[i0 + 1], a)
     return lerp(root_pos_w), q, lerp(joint_pos)
 
 
@@ -538,12 +533,12 @@ def linear_velocity(x: np.ndarray, dt: float) -> np.ndarray:
 def angular_velocity(quat_w: np.ndarray, dt: float) -> np.ndarray:
     """World-frame angular velocity ``[T, ..., 3]`` (rad/s) of quaternions ``[T, ..., 4]`` on SO(3):
     ``log(q[t+1] q[t-1]⁻¹) / 2dt`` inside, one-sided at the ends."""
-    q = torch.from_numpy(np.ascontiguousarray(quat_w, dtype=np.float64))
-    w = torch.empty(q.shape[:-1] + (3,), dtype=q.dtype)
+    q = np.asarray(quat_w, dtype=np.float64)
+    w = np.empty(q.shape[:-1] + (3,))
     w[1:-1] = rot.angular_velocity_world(q[:-2], q[2:], 2 * dt)
     w[0] = rot.angular_velocity_world(q[0], q[1], dt)
     w[-1] = rot.angular_velocity_world(q[-2], q[-1], dt)
-    return w.numpy()
+    return w
 
 
 def _merge_short_runs(mask: np.ndarray, min_len: int) -> np.ndarray:
@@ -581,11 +576,8 @@ def foot_contacts(
     if pts.ndim == 2:
         pts = np.stack([pts, pts])  # [2, P, 3]
     feet = list(feet_ids)
-    q = torch.from_numpy(np.ascontiguousarray(body_quat_w[:, feet], dtype=np.float64))  # [T, 2, 4]
-    T, P = q.shape[0], pts.shape[1]
-    off = rot.quat_apply(
-        q[:, :, None].expand(T, 2, P, 4), torch.from_numpy(pts)[None].expand(T, 2, P, 3)
-    ).numpy()  # [T, 2, P, 3] world-frame offsets of the sole points
+    q = np.asarray(body_quat_w[:, feet], dtype=np.float64)  # [T, 2, 4]
+    off = rot.quat_apply(q[:, :, None], pts[None])  # [T, 2, P, 3] world-frame sole offsets
     p = body_pos_w[:, feet, None] + off
     v = body_lin_vel_w[:, feet, None] + np.cross(body_ang_vel_w[:, feet, None], off)
     z = p[..., 2]  # [T, 2, P]
@@ -654,7 +646,7 @@ def process_clip(
             "the clip is too short"
         )
     body_pos, body_quat = forward_kinematics(info, root_pos, root_quat, joint_pos)
-    body_quat = rot.quat_make_continuous(torch.from_numpy(body_quat), dim=0).numpy()
+    body_quat = rot.quat_make_continuous(body_quat, axis=0)
     body_lin_vel = linear_velocity(body_pos, dt)
     body_ang_vel = angular_velocity(body_quat, dt)
     joint_vel = linear_velocity(joint_pos, dt)

@@ -1,19 +1,33 @@
 """Batched physics: one interface (`BatchedSim`), two backends (``mujoco``, ``mjwarp``).
 
 ``build_scene(terrain)`` composes the G1 with the ground; ``make_sim(backend, model, ...)``
-returns a `BatchedSim` whose tensors live on the sim's device.
+returns a `BatchedSim` whose tensors live on the sim's device. The scene needs MuJoCo only; the
+torch parts load on first use, so the torch-free tools (`pgmt.sim2sim`) can import this package.
 """
 
 from __future__ import annotations
 
+import importlib
+from typing import TYPE_CHECKING
+
 import mujoco
-import torch
 
 from pgmt import robot
-from pgmt.sim.base import BatchedSim
 from pgmt.sim.config import BACKENDS, SimConfig
 from pgmt.sim.scene import BODY_FORCE_SENSOR_PREFIX, FOOT_FORCE_SENSOR_NAMES, build_scene
-from pgmt.sim.states import default_state
+
+if TYPE_CHECKING:
+    import torch
+
+    from pgmt.sim.base import BatchedSim
+
+_TORCH_PARTS = {"BatchedSim": "pgmt.sim.base", "default_state": "pgmt.sim.states"}
+
+
+def __getattr__(name: str):
+    if name in _TORCH_PARTS:
+        return getattr(importlib.import_module(_TORCH_PARTS[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __all__ = [
     "BACKENDS",
