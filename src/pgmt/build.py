@@ -46,6 +46,31 @@ def build_env(cfg: RunConfig, stage: str, motions, seed: int):
                        curriculum=curriculum, elevation=elevation)  # fmt: skip
 
 
+def protocol_env_config(
+    trained_env, checkpoint_stage: str, horizon_s: float, randomization: bool = True
+):
+    """The env config the matched evaluation (and play) runs a checkpoint in: the trained one
+    with episodes fixed from outside (no adaptive sampling, no recovery starts), the clip's last
+    frame held, a time-out 1 s beyond ``horizon_s``, and the observations the checkpoint's
+    stage was trained on (a stage-1 policy on stage 2's terrain reads the reference velocity
+    without stage 2's position correction); ``randomization=False``: the nominal robot."""
+    env = dataclasses.replace(
+        trained_env,
+        adaptive_sampling=False,
+        recovery=dataclasses.replace(trained_env.recovery, enabled=False),
+        terminations=dataclasses.replace(
+            trained_env.terminations, horizon_s=horizon_s + 1.0, end_of_clip="hold"
+        ),
+        randomization=dataclasses.replace(
+            trained_env.randomization, enabled=trained_env.randomization.enabled and randomization
+        ),
+    )
+    if checkpoint_stage != "inject":
+        plain = dataclasses.replace(env.position_correction, lambda_pos=0.0)
+        env = dataclasses.replace(env, position_correction=plain)
+    return env
+
+
 def recovery_pool(cfg: RunConfig, terrain=None, terrain_seed: int | None = None) -> Path:
     """The offline pool of post-fall states for the recovery curriculum, built once per seed,
     robot model and terrain into ``cache_dir``: on flat ground (about 8 s of CPU simulation),

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmt.build import build_env, load_eval_policy, motion_set_record
+from pgmt.build import build_env, load_eval_policy, motion_set_record, protocol_env_config
 from pgmt.config import ConfigError, to_mapping
 from pgmt.hardware import with_num_envs
 from pgmt.runconfig import RunConfig, parse_saved, pretrain_key
@@ -65,17 +65,12 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
         )
     # the protocol's env: the trained observation layout, the protocol's terrain and seeds,
     # specs instead of samplers, no recovery starts, and a time-out beyond the horizon
-    env_cfg = dataclasses.replace(
-        trained.env,
-        adaptive_sampling=False,
-        recovery=dataclasses.replace(trained.env.recovery, enabled=False),
-        terminations=dataclasses.replace(
-            trained.env.terminations, horizon_s=ev.horizon_s + 1.0, end_of_clip="hold"
-        ),
-    )
+    env_cfg = protocol_env_config(trained.env, state["stage"], ev.horizon_s, ev.randomization)
     num_episodes = len(ev.families) * len(ev.levels) * ev.episodes_per_cell
-    eval_cfg = with_num_envs(dataclasses.replace(cfg, env=env_cfg),
-                             min(ev.batch_size, num_episodes))  # fmt: skip
+    eval_cfg = dataclasses.replace(cfg, env=env_cfg)
+    if not ev.randomization:  # the nominal robot's elevation map: the true heights
+        eval_cfg = dataclasses.replace(eval_cfg, elevation=cfg.elevation.uncorrupted())
+    eval_cfg = with_num_envs(eval_cfg, min(ev.batch_size, num_episodes))
     env = build_env(eval_cfg, "inject", motions, seed=ev.protocol_seed)
     policy = load_eval_policy(state, env)
     coverage = []
@@ -119,9 +114,10 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
         config=to_mapping(trained),
         specs=specs, metrics=metrics, clip_names=motions.clip_names,
         protocol_seed=ev.protocol_seed, episodes_per_cell=ev.episodes_per_cell,
-        horizon_s=ev.horizon_s, horizon_steps=horizon_steps,
+        horizon_s=ev.horizon_s, horizon_steps=horizon_steps, start_frames=start_frames,
     )  # fmt: skip
     result["protocol"]["held_frames"] = bool(ev.held_frames)
+    result["protocol"]["randomization"] = bool(env_cfg.randomization.enabled)
     result["protocol"]["ref_nonflat_share_median"] = medians
     result["protocol"]["excluded_clips"] = [
         n for n, ok in zip(motions.clip_names, long_enough.tolist(), strict=True) if not ok

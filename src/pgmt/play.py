@@ -106,18 +106,12 @@ def play_config(state: dict, num_envs: int, horizon_s: float, dataset: str | Non
     set if given."""
     import dataclasses
 
+    from pgmt.build import protocol_env_config
     from pgmt.hardware import with_num_envs
     from pgmt.runconfig import parse_saved
 
     trained = parse_saved(state["config"])
-    env = dataclasses.replace(
-        trained.env,
-        adaptive_sampling=False,
-        recovery=dataclasses.replace(trained.env.recovery, enabled=False),
-        terminations=dataclasses.replace(
-            trained.env.terminations, horizon_s=horizon_s + 1.0, end_of_clip="hold"
-        ),  # fmt: skip
-    )
+    env = protocol_env_config(trained.env, state["stage"], horizon_s)
     motion = trained.motion
     if dataset is not None:
         motion = dataclasses.replace(motion, dataset=dataset)

@@ -36,6 +36,12 @@ class EvalConfig:
     in the run folder's ``videos/`` (extra ``video``; a missing renderer only warns)."""
     video_s: float = 10.0
     """Seconds of each of those videos (from the episode's start, at most the horizon)."""
+    randomization: bool = True
+    """True: every episode draws the trained domain randomisation from its seed (observation
+    noise, actuator delay, pushes, friction, masses, start perturbations), as the paper's
+    protocol does. False: the nominal robot and an uncorrupted elevation map, for comparing
+    with a deployment-style loop (`pgmt.sim2sim`); results say so in
+    ``protocol.randomization``."""
     held_frames: bool = False
     """False: every episode's reference moves for the whole horizon: start frames leave at
     least ``horizon_s`` of clip, and clips shorter than that are left out (an error if none is

@@ -15,7 +15,8 @@ Schema (``schema_version`` = :data:`SCHEMA_VERSION`), a JSON object with
     (str), ``completed`` (bool), ``terminated_early`` (bool), ``length_steps`` (int),
     ``body_pos_err_m``, ``body_ori_err_deg``, ``joint_rmse_rad`` (float, per-episode means over
     its active steps; see `pgmt.eval.metrics`), ``contact_tp``, ``contact_fp``, ``contact_fn``
-    (int);
+    (int); optional ``nonflat_share``, ``ref_nonflat_share`` (float) and ``start_frame`` (int:
+    the clip frame the episode started on);
   - ``aggregates``: `pgmt.eval.metrics.breakdowns` of the episodes (``overall``, ``l9``,
     ``by_family``, ``by_level``, ``by_motion_group``, ``by_family_level``,
     ``by_level_motion_group``; each block has ``episodes``, ``completed``, ``completion``,
@@ -92,8 +93,10 @@ EPISODE_COLUMNS: dict[str, type] = {
 OPTIONAL_EPISODE_COLUMNS: dict[str, type] = {
     "nonflat_share": float,  # active steps with a foot in contact on non-flat ground
     "ref_nonflat_share": float,  # the placed reference's window on non-flat ground
+    "start_frame": int,  # the clip frame the episode started on
 }
-"""Columns of result files written since the evaluation placed references on the terrain."""
+"""Columns older result files lack (the first two: before the evaluation placed references on
+the terrain; ``start_frame``: before it recorded where each episode started)."""
 PROTOCOL_KEYS = (
     "seed",
     "episodes_per_cell",
@@ -132,8 +135,10 @@ def build_result(
     episodes_per_cell: int,
     horizon_s: float,
     horizon_steps: int,
+    start_frames: np.ndarray | None = None,
 ) -> dict:
-    """An ``evaluated`` result from the protocol's specs and the episodes' records (same order)."""
+    """An ``evaluated`` result from the protocol's specs and the episodes' records (same order);
+    ``start_frames [E]``: each episode's first clip frame (a ``start_frame`` column)."""
     n = len(specs)
     if len(metrics.completed) != n:
         raise ValueError(
@@ -165,6 +170,8 @@ def build_result(
         "nonflat_share": _round(metrics.nonflat_share),
         "ref_nonflat_share": _round(metrics.ref_nonflat_share),
     }
+    if start_frames is not None:
+        episodes["start_frame"] = np.asarray(start_frames, dtype=np.int64).tolist()
     result = {
         "schema_version": SCHEMA_VERSION,
         "row": row,

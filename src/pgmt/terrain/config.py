@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 FAMILIES: tuple[str, ...] = ("flat", "slopes", "stairs", "boxes", "rough")
@@ -70,6 +71,11 @@ class ElevationConfig:
     """Smallest per-episode delivery delay (frames of ``sample`` calls)."""
     delay_max_frames: int = 2
     """Largest per-episode delivery delay (frames); 0 with ``delay_min_frames`` 0 disables."""
+
+    def uncorrupted(self) -> ElevationConfig:
+        """The same map without noise, offset, dropouts or delay (the true heights)."""
+        return dataclasses.replace(self, noise_std_m=0.0, offset_max_m=0.0, dropout_prob=0.0,
+                                   delay_min_frames=0, delay_max_frames=0)  # fmt: skip
 
 
 def _default_compat() -> dict[str, dict[str, int]]:
