@@ -152,6 +152,7 @@ def _fake_wandb(monkeypatch) -> list[dict]:
     class Run:
         def __init__(self, kwargs):
             self.id = kwargs.get("id") or f"id{len(calls)}"
+            self.artifacts = kwargs["artifacts"] = []  # what this run uploaded
 
         def log(self, *a, **k):
             pass
@@ -159,8 +160,18 @@ def _fake_wandb(monkeypatch) -> list[dict]:
         def define_metric(self, *a, **k):
             pass
 
+        def log_artifact(self, art):
+            self.artifacts.append(art)
+
         def finish(self):
             pass
+
+    class Artifact:
+        def __init__(self, name, type, metadata):  # noqa: A002 (wandb's keyword)
+            self.name, self.type, self.metadata, self.files = name, type, metadata, []
+
+        def add_file(self, path):
+            self.files.append(Path(path).name)
 
     def init(**kwargs):
         made = Run(kwargs)  # the first run's id is "id0"
@@ -170,6 +181,8 @@ def _fake_wandb(monkeypatch) -> list[dict]:
     fake = types.ModuleType("wandb")
     fake.__spec__ = importlib.machinery.ModuleSpec("wandb", None)
     fake.init = init
+    fake.Artifact = Artifact
+    fake.Image = lambda path: ("image", path)
     monkeypatch.setitem(sys.modules, "wandb", fake)
     return calls
 
@@ -189,5 +202,28 @@ def test_wandb_chunks_of_a_run_share_its_group(tmp_path, monkeypatch, mode):
     assert (first["name"], first["id"], first["resume"]) == ("run@1", None, None)
     if mode == "offline":
         assert (second["name"], second["id"], second["resume"]) == ("run@2", None, None)
+        assert first["artifacts"] == second["artifacts"] == []  # offline: nothing copied
     else:
         assert (second["id"], second["resume"]) == ("id0", "allow")
+        # online: each saved checkpoint a new version of the run's model artifact
+        for chunk in (first, second):
+            assert [(a.name, a.type) for a in chunk["artifacts"]] == [("run-pretrain", "model")]
+        assert second["artifacts"][0].files == ["iter_0000002.pt"]
+        assert second["artifacts"][0].metadata["iteration"] == 2
+
+
+@pytest.mark.slow
+def test_a_finished_run_reports_its_evaluation_in_the_mirrors(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    out = run(_smoke(tmp_path, "evaluate=true", "trainer.loggers=[jsonl,tensorboard]",
+                     "eval.horizon_s=0.5", "eval.episodes_per_cell=1", "eval.families=[flat]",
+                     "eval.levels=[0]", "eval.batch_size=1"), tmp_path / "run")  # fmt: skip
+    assert "result" in out
+    events = EventAccumulator(str(tmp_path / "run" / "tensorboard" / "chunk@report"),
+                              size_guidance={"tensors": 0}).Reload()  # fmt: skip
+    (text,) = events.Tensors("eval/by_family/text_summary")
+    table = text.tensor_proto.string_val[0].decode()
+    assert table.startswith("| family | episodes | completion") and "| flat | 1 |" in table
+    assert text.step == json.loads((tmp_path / "run" / "metrics.jsonl").read_text()
+                                   .splitlines()[-1])["env_steps"]  # fmt: skip

@@ -262,7 +262,46 @@ def _run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
             summary["video"] = str(video)
     if cfg.evaluate:
         summary["result"] = str(_evaluate_locked(cfg, final, run_dir, motions))
+    _report(cfg, run_dir, final, summary)
     return summary
+
+
+def _report(cfg: RunConfig, run_dir: Path, final: Path, summary: dict[str, Any]) -> None:
+    """The run's outputs in its metric mirrors (`pgmt.rl.media.run_report`): the final video,
+    the evaluation's per-family table, and online the final policy's ONNX export."""
+    from pgmt.rl.checkpoint import load_checkpoint
+    from pgmt.rl.media import family_table, run_report, wandb_online
+
+    tr = cfg.trainer
+    online = wandb_online() and "wandb" in tr.loggers
+    if set(tr.loggers) <= {"jsonl"} or not ("video" in summary or "result" in summary or online):
+        return
+    state = load_checkpoint(final, map_location="cpu")
+    step = int(state.get("env_steps", 0))
+    with run_report(run_dir, tr.loggers, state, tr.wandb_project, tr.wandb_entity,
+                    tr.wandb_tags) as media:  # fmt: skip
+        if "video" in summary:
+            media.video("videos/final", summary["video"], step)
+        if "result" in summary:
+            from pgmt.eval.results import read_result
+
+            media.table("eval/by_family", *family_table(read_result(summary["result"])), step)
+        if online:
+            onnx = _export_for_report(final, run_dir / "policy.onnx")
+            if onnx is not None:
+                media.artifact(onnx, f"{run_dir.name}-onnx", "model",
+                               {"checkpoint": str(final), "env_steps": step})  # fmt: skip
+
+
+def _export_for_report(checkpoint: Path, out: Path) -> Path | None:
+    """The ONNX export of ``checkpoint`` (`pgmt.export`), or None with a warning saying why."""
+    try:
+        from pgmt.export import export_checkpoint
+
+        return export_checkpoint(checkpoint, out).onnx_path
+    except (ImportError, ValueError, RuntimeError) as err:
+        log.warning("no ONNX artifact: %s", err)
+        return None
 
 
 def _final_video(checkpoint: Path, seconds: float, out: Path) -> Path | None:

@@ -21,6 +21,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from pgmt.rl.media import Media
+
 METRICS_FILE = "metrics.jsonl"
 CURVE_FILE = "learning_curve.png"
 
@@ -97,12 +99,17 @@ class MetricsLogger:
         self._wandb = None  # TorchRL's WandbLogger
         self._tensorboard = None  # TorchRL's TensorboardLogger
         self.wandb_group = wandb_group or f"{self.run_dir.name}-{secrets.token_hex(4)}"
-        first = (resume_iteration or 0) + 1
+        chunk = str((resume_iteration or 0) + 1)  # the first iteration this chunk logs
         if "wandb" in loggers:
-            self._wandb = _wandb_logger(self.run_dir, first, project, entity, list(tags),
-                                        config, wandb_id, self.wandb_group)  # fmt: skip
+            self._wandb = open_wandb(self.run_dir, chunk, project, entity, list(tags), config,
+                                     wandb_id, self.wandb_group)  # fmt: skip
         if "tensorboard" in loggers:
-            self._tensorboard = _tensorboard_logger(self.run_dir, first)
+            self._tensorboard = open_tensorboard(self.run_dir, chunk)
+        self.media = Media(
+            None if self._wandb is None else self._wandb.experiment,
+            None if self._tensorboard is None else self._tensorboard.experiment,
+        )
+        """figures, tables and (online) artifacts into the same mirrors"""
 
     @property
     def wandb_id(self) -> str | None:
@@ -127,8 +134,12 @@ class MetricsLogger:
         return record
 
     def plot(self, path: str | Path | None = None) -> Path:
-        """Draw the learning curves of all records so far (PNG, matplotlib Agg)."""
-        return plot_learning_curves(self.records, path or self.run_dir / CURVE_FILE)
+        """Draw the learning curves of all records so far (PNG, matplotlib Agg), and show the
+        picture in the mirrors (``curves/learning_curve``) at the last record's env step."""
+        out = plot_learning_curves(self.records, path or self.run_dir / CURVE_FILE)
+        if self.records:
+            self.media.image("curves/learning_curve", out, int(self.records[-1]["env_steps"] or 0))
+        return out
 
     def close(self) -> None:
         self._file.close()
@@ -138,11 +149,14 @@ class MetricsLogger:
         if self._tensorboard is not None:
             self._tensorboard.experiment.close()
             self._tensorboard = None
+        self.media = Media()
 
 
-def _wandb_logger(run_dir: Path, first: int, project: str, entity: str | None, tags: list[str],
-                  config: Mapping[str, Any] | None, wandb_id: str | None, group: str):  # fmt: skip
-    """TorchRL's WandbLogger for one chunk of the run starting at iteration ``first``."""
+def open_wandb(run_dir: Path, chunk: str, project: str, entity: str | None, tags: list[str],
+               config: Mapping[str, Any] | None, wandb_id: str | None,
+               group: str | None):  # fmt: skip
+    """TorchRL's WandbLogger for one ``chunk`` of the run (its first iteration, or ``report``):
+    online the run ``wandb_id`` continued, offline a new run ``<folder>@<chunk>`` of ``group``."""
     try:
         from torchrl.record.loggers import WandbLogger
     except ImportError as err:  # wandb is a dependency; TorchRL refuses without it
@@ -150,7 +164,7 @@ def _wandb_logger(run_dir: Path, first: int, project: str, entity: str | None, t
     mode = os.environ.get("WANDB_MODE", "offline")
     online = mode == "online" and wandb_id is not None
     return WandbLogger(
-        exp_name=run_dir.name if online else f"{run_dir.name}@{first}", save_dir=str(run_dir),
+        exp_name=run_dir.name if online else f"{run_dir.name}@{chunk}", save_dir=str(run_dir),
         id=wandb_id if online else None, project=project, log_env_packages=False,
         # wandb.init keywords: offline chunks are new runs of one group; online resumes
         mode=mode, entity=entity, tags=tags, group=group, config=dict(config or {}),
@@ -158,8 +172,8 @@ def _wandb_logger(run_dir: Path, first: int, project: str, entity: str | None, t
     )  # fmt: skip
 
 
-def _tensorboard_logger(run_dir: Path, first: int):
-    """TorchRL's TensorboardLogger writing ``run_dir/tensorboard/chunk@<first>``."""
+def open_tensorboard(run_dir: Path, chunk: str):
+    """TorchRL's TensorboardLogger writing ``run_dir/tensorboard/chunk@<chunk>``."""
     try:
         import tensorboard  # noqa: F401  (torch.utils.tensorboard needs it)
     except ImportError:
@@ -168,7 +182,7 @@ def _tensorboard_logger(run_dir: Path, first: int):
         ) from None
     from torchrl.record.loggers import TensorboardLogger
 
-    return TensorboardLogger(exp_name=f"chunk@{first}", log_dir=str(run_dir / "tensorboard"))
+    return TensorboardLogger(exp_name=f"chunk@{chunk}", log_dir=str(run_dir / "tensorboard"))
 
 
 def plot_learning_curves(records: list[Mapping[str, Any]], path: str | Path) -> Path:

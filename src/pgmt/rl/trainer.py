@@ -297,7 +297,13 @@ class Trainer:
         state = self.state_dict()
         if not self.dist.is_main:
             return None
-        return save_checkpoint(path or checkpoint_path(self.run_dir, self.iteration), state)
+        saved = save_checkpoint(path or checkpoint_path(self.run_dir, self.iteration), state)
+        if self.logger is not None:  # online: a new version of the run's model artifact
+            self.logger.media.artifact(
+                saved, f"{self.run_dir.name}-{self.cfg.stage}", "model",
+                {"iteration": self.iteration, "env_steps": self.env_steps},
+            )  # fmt: skip
+        return saved
 
     def resume(self, path: str | Path) -> None:
         """Continue from a checkpoint of the same stage and architecture (before :meth:`train`)."""
