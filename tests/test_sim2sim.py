@@ -247,3 +247,29 @@ def test_reference_frames_hold_the_last_frame(files):
     assert np.hypot(*step.fut_root_vel_h[0]) == pytest.approx(speed, rel=1e-9)
     assert step.fut_root_vel_h[0] @ [np.cos(0), np.sin(0)] == pytest.approx(
         v @ [np.cos(yaw), np.sin(yaw)], rel=1e-9)  # fmt: skip
+
+
+def test_a_nonfinite_action_ends_the_episode_at_once(files):
+    from pgmt.motion import process_clip, read_clip
+    from pgmt.sim2sim.loop import Terminations, run_episode
+    from pgmt.sim2sim.policy import OnnxPolicy
+    from pgmt.sim2sim.reference import ReferenceTrack
+    from pgmt.sim2sim.world import World, build_model, load_spec
+
+    policy = OnnxPolicy(files["policies"]["pretrain"])
+    s = policy.spec
+    steps = []
+
+    class Failing:  # the real policy for three steps, then NaN
+        spec = s
+
+        def act(self, obs):
+            steps.append(obs)
+            return policy.act(obs) if len(steps) <= 3 else np.full(29, np.nan)
+
+    world = World(build_model(load_spec(None)), s.decimation, s.kp, s.kd, s.effort_limit)
+    track = ReferenceTrack(process_clip(read_clip(files["clip"])), s.frame_offsets_steps)
+    m = run_episode(Failing(), world, track, 0, 50, Terminations.of(s.config, 0))
+    assert m["terminated_early"] and m["end_cause"] == "nonfinite"
+    assert m["length_steps"] == 3 and len(steps) == 4  # the NaN step is not counted
+    assert np.isfinite(world.data.qpos).all()  # the NaN never reached the simulator

@@ -122,7 +122,7 @@ class Controller:
         self.spec: DeploymentSpec = policy.spec
         self.history: deque[np.ndarray] = deque(maxlen=self.spec.history_len)
         self.prev_action = np.zeros(robot.NUM_JOINTS)
-        self.action_bad = False
+        self.action_bad = self.obs_bad = False
         self.ref_offset_xy = np.zeros(2)  # where the reference is put: its start on the spawn
         self.ground_z = 0.0  # ground height under the spawn point (m)
         self.last_elevation: np.ndarray | None = None
@@ -168,16 +168,21 @@ class Controller:
         return self.ground.height_at(xy_w) - pelvis_z
 
     def observe(self, ref: ReferenceStep, first: bool) -> dict[str, np.ndarray]:
-        """The policy's inputs at this step (``first``: an episode's first step)."""
-        o = self._proprio(ref)
+        """The policy's inputs at this step (``first``: an episode's first step). As in the
+        env, a non-finite input is fed as 0 (the history stays clean) and ends the episode at
+        the next step (``obs_bad``)."""
+        raw = {"proprio": self._proprio(ref), "reference": self._reference(ref)}
+        if self.spec.elevation is not None:
+            raw["elevation"] = self._elevation()
+        self.obs_bad = not all(np.isfinite(v).all() for v in raw.values())
+        obs = {k: np.nan_to_num(v, nan=0.0, posinf=0.0, neginf=0.0) for k, v in raw.items()}
+        o = obs["proprio"]
         if first:
             self.history.clear()
             self.history.extend([o] * self.spec.history_len)
-        obs = {"proprio": o, "history": np.stack(self.history), "reference": self._reference(ref)}
-        if self.spec.elevation is not None:
-            self.last_elevation = self._elevation()
-            obs["elevation"] = self.last_elevation
+        obs["history"] = np.stack(self.history)
         self.history.append(o)
+        self.last_elevation = obs.get("elevation")
         return obs
 
     def targets(self, action: np.ndarray) -> np.ndarray:
@@ -245,7 +250,7 @@ def run_episode(
         ref = track.at(start_frame + t)
         cause = _failure(world, ref, ground, terminations)
         fail_count = fail_count + 1 if cause else 0
-        if ctl.action_bad or not world.finite:
+        if ctl.action_bad or ctl.obs_bad or not world.finite:
             cause, fail_count = "nonfinite", terminations.delay_steps + 1
         if fail_count > terminations.delay_steps:
             record.terminated_early, record.end_cause = True, cause
