@@ -270,7 +270,8 @@ def _report(cfg: RunConfig, run_dir: Path, final: Path, summary: dict[str, Any])
     """The run's outputs in its metric mirrors (`pgmt.rl.media.run_report`): the final video,
     the evaluation's per-family table, and online the final policy's ONNX export."""
     from pgmt.rl.checkpoint import load_checkpoint
-    from pgmt.rl.media import family_table, run_report, wandb_online
+    from pgmt.rl.media import family_table, run_report
+    from pgmt.rl.mirrors import wandb_online
 
     tr = cfg.trainer
     online = wandb_online() and "wandb" in tr.loggers

@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import secrets
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from pgmt.rl.media import Media
+from pgmt.rl.mirrors import open_tensorboard, open_wandb
 
 METRICS_FILE = "metrics.jsonl"
 CURVE_FILE = "learning_curve.png"
@@ -150,39 +150,6 @@ class MetricsLogger:
             self._tensorboard.experiment.close()
             self._tensorboard = None
         self.media = Media()
-
-
-def open_wandb(run_dir: Path, chunk: str, project: str, entity: str | None, tags: list[str],
-               config: Mapping[str, Any] | None, wandb_id: str | None,
-               group: str | None):  # fmt: skip
-    """TorchRL's WandbLogger for one ``chunk`` of the run (its first iteration, or ``report``):
-    online the run ``wandb_id`` continued, offline a new run ``<folder>@<chunk>`` of ``group``."""
-    try:
-        from torchrl.record.loggers import WandbLogger
-    except ImportError as err:  # wandb is a dependency; TorchRL refuses without it
-        raise ImportError(f"trainer.loggers names wandb, but {err}: pip install wandb") from None
-    mode = os.environ.get("WANDB_MODE", "offline")
-    online = mode == "online" and wandb_id is not None
-    return WandbLogger(
-        exp_name=run_dir.name if online else f"{run_dir.name}@{chunk}", save_dir=str(run_dir),
-        id=wandb_id if online else None, project=project, log_env_packages=False,
-        # wandb.init keywords: offline chunks are new runs of one group; online resumes
-        mode=mode, entity=entity, tags=tags, group=group, config=dict(config or {}),
-        resume="allow" if online else None,
-    )  # fmt: skip
-
-
-def open_tensorboard(run_dir: Path, chunk: str):
-    """TorchRL's TensorboardLogger writing ``run_dir/tensorboard/chunk@<chunk>``."""
-    try:
-        import tensorboard  # noqa: F401  (torch.utils.tensorboard needs it)
-    except ImportError:
-        raise ImportError(
-            "trainer.loggers names tensorboard, which is not installed: pip install 'pgmt[tensorboard]'"
-        ) from None
-    from torchrl.record.loggers import TensorboardLogger
-
-    return TensorboardLogger(exp_name=f"chunk@{chunk}", log_dir=str(run_dir / "tensorboard"))
 
 
 def plot_learning_curves(records: list[Mapping[str, Any]], path: str | Path) -> Path:

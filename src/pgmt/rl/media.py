@@ -11,17 +11,13 @@ it would copy each checkpoint into the wandb folder. TensorBoard gets the figure
 
 from __future__ import annotations
 
-import os
 import re
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-
-def wandb_online() -> bool:
-    """Whether wandb runs would send anything (``WANDB_MODE=online``; offline is the default)."""
-    return os.environ.get("WANDB_MODE", "offline") == "online"
+from pgmt.rl.mirrors import open_tensorboard, open_wandb, wandb_online
 
 
 def artifact_name(text: str) -> str:
@@ -115,8 +111,6 @@ def run_report(
     """`Media` for a finished run's outputs, logged at its final env step: online into the
     checkpoint's wandb run (``state["wandb_id"]``), offline into a run ``<folder>@report`` of the
     checkpoint's group; TensorBoard into ``tensorboard/report``."""
-    from pgmt.rl.logger import open_tensorboard, open_wandb
-
     wb = tb = None
     try:
         if "wandb" in loggers:

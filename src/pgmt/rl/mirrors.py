@@ -1,0 +1,47 @@
+"""Opening the metric mirrors, one TorchRL logger per chunk of a run: wandb (offline unless
+``WANDB_MODE=online``) and TensorBoard (``<run folder>/tensorboard/``)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+
+def wandb_online() -> bool:
+    """Whether wandb runs would send anything (``WANDB_MODE=online``; offline is the default)."""
+    return os.environ.get("WANDB_MODE", "offline") == "online"
+
+
+def open_wandb(run_dir: Path, chunk: str, project: str, entity: str | None, tags: list[str],
+               config: Mapping[str, Any] | None, wandb_id: str | None,
+               group: str | None):  # fmt: skip
+    """TorchRL's WandbLogger for one ``chunk`` of the run (its first iteration, or ``report``):
+    online the run ``wandb_id`` continued, offline a new run ``<folder>@<chunk>`` of ``group``."""
+    try:
+        from torchrl.record.loggers import WandbLogger
+    except ImportError as err:  # wandb is a dependency; TorchRL refuses without it
+        raise ImportError(f"trainer.loggers names wandb, but {err}: pip install wandb") from None
+    mode = os.environ.get("WANDB_MODE", "offline")
+    online = wandb_online() and wandb_id is not None
+    return WandbLogger(
+        exp_name=run_dir.name if online else f"{run_dir.name}@{chunk}", save_dir=str(run_dir),
+        id=wandb_id if online else None, project=project, log_env_packages=False,
+        # wandb.init keywords: offline chunks are new runs of one group; online resumes
+        mode=mode, entity=entity, tags=tags, group=group, config=dict(config or {}),
+        resume="allow" if online else None,
+    )  # fmt: skip
+
+
+def open_tensorboard(run_dir: Path, chunk: str):
+    """TorchRL's TensorboardLogger writing ``run_dir/tensorboard/chunk@<chunk>``."""
+    try:
+        import tensorboard  # noqa: F401  (torch.utils.tensorboard needs it)
+    except ImportError:
+        raise ImportError(
+            "trainer.loggers names tensorboard, which is not installed: pip install 'pgmt[tensorboard]'"
+        ) from None
+    from torchrl.record.loggers import TensorboardLogger
+
+    return TensorboardLogger(exp_name=f"chunk@{chunk}", log_dir=str(run_dir / "tensorboard"))
