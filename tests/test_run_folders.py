@@ -227,3 +227,12 @@ def test_a_finished_run_reports_its_evaluation_in_the_mirrors(tmp_path):
     assert table.startswith("| family | episodes | completion") and "| flat | 1 |" in table
     assert text.step == json.loads((tmp_path / "run" / "metrics.jsonl").read_text()
                                    .splitlines()[-1])["env_steps"]  # fmt: skip
+
+
+def test_a_named_wandb_group_is_used_by_every_chunk(tmp_path, monkeypatch):
+    calls = _fake_wandb(monkeypatch)
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    for _ in range(2):
+        _chunk(_smoke(tmp_path, *CHUNK, "trainer.loggers=[jsonl,wandb]",
+                      "trainer.wandb_group=sweep-7"), tmp_path / "run")  # fmt: skip
+    assert [c["group"] for c in calls] == ["sweep-7", "sweep-7"]

@@ -216,6 +216,7 @@ EXECUTION_KEYS: tuple[str, ...] = (
     # logging, checkpoint cadence, one call's budget
     "trainer.time_budget_s", "trainer.save_every", "trainer.plot_every", "trainer.progress_bar",
     "trainer.loggers", "trainer.wandb_project", "trainer.wandb_entity", "trainer.wandb_tags",
+    "trainer.wandb_group",
     # read once when a stage starts from another stage's checkpoint, never on a resume
     "ppo.warm_start_lr",
 )  # fmt: skip

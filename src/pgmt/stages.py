@@ -286,7 +286,10 @@ def _report(cfg: RunConfig, run_dir: Path, final: Path, summary: dict[str, Any])
         if "result" in summary:
             from pgmt.eval.results import read_result
 
-            media.table("eval/by_family", *family_table(read_result(summary["result"])), step)
+            result = read_result(summary["result"])
+            media.table("eval/by_family", *family_table(result), step)
+            for v in result.get("videos") or []:  # eval.videos: the worst and best episodes
+                media.video(f"eval/{v['rank']}", v["file"], step)
         if online:
             onnx = _export_for_report(final, run_dir / "policy.onnx")
             if onnx is not None:

@@ -115,6 +115,9 @@ class TrainerConfig:
     """W&B entity (team or user; None: the account's default)."""
     wandb_tags: list[str] = field(default_factory=list)
     """W&B tags of the run."""
+    wandb_group: str | None = None
+    """W&B group of the run's chunks (None: the run folder's name and a random suffix, kept in
+    the checkpoint so that every chunk of the run shares it)."""
     progress_bar: bool = True
     """Show a tqdm progress bar (rank 0 only)."""
     compile_model: bool = False

@@ -516,7 +516,7 @@ class Trainer:
                 tags=self.cfg.wandb_tags,
                 config=self.config,
                 wandb_id=self._wandb_id,
-                wandb_group=self._wandb_group,
+                wandb_group=self.cfg.wandb_group or self._wandb_group,
                 resume_iteration=self.iteration if self._resumed else None,
             )
         previous = self._install_signal_handlers()
