@@ -13,8 +13,8 @@ Reading and processing need numpy and MuJoCo only; the torch parts (library, sam
 first use, so the torch-free tools (`pgmt.sim2sim`) can import this package.
 """
 
-import importlib
 
+from pgmt.lazy import lazy_attributes
 from pgmt.motion.cache import load_clip, load_processed, save_processed
 from pgmt.motion.config import ContactConfig, MotionConfig, SamplerConfig, ValidationConfig
 from pgmt.motion.formats import (
@@ -33,11 +33,7 @@ _TORCH_PARTS = {
     "AdaptiveSampler": "pgmt.motion.sampler",
 }
 
-
-def __getattr__(name: str):
-    if name in _TORCH_PARTS:
-        return getattr(importlib.import_module(_TORCH_PARTS[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_attributes(__name__, _TORCH_PARTS)
 
 
 def builtin_clips(cfg: MotionConfig | None = None) -> list[ProcessedClip]:

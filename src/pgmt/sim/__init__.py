@@ -7,12 +7,12 @@ torch parts load on first use, so the torch-free tools (`pgmt.sim2sim`) can impo
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
 
 import mujoco
 
 from pgmt import robot
+from pgmt.lazy import lazy_attributes
 from pgmt.sim.config import BACKENDS, SimConfig
 from pgmt.sim.scene import BODY_FORCE_SENSOR_PREFIX, FOOT_FORCE_SENSOR_NAMES, build_scene
 
@@ -23,11 +23,7 @@ if TYPE_CHECKING:
 
 _TORCH_PARTS = {"BatchedSim": "pgmt.sim.base", "default_state": "pgmt.sim.states"}
 
-
-def __getattr__(name: str):
-    if name in _TORCH_PARTS:
-        return getattr(importlib.import_module(_TORCH_PARTS[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_attributes(__name__, _TORCH_PARTS)
 
 __all__ = [
     "BACKENDS",

@@ -5,8 +5,8 @@ The grid and its geometry need numpy and MuJoCo only; the batched torch parts (c
 elevation maps) load on first use, so the torch-free tools (`pgmt.sim2sim`) can import this
 package."""
 
-import importlib
 
+from pgmt.lazy import lazy_attributes
 from pgmt.terrain.config import FAMILIES, CurriculumConfig, ElevationConfig, TerrainConfig
 from pgmt.terrain.generator import Terrain, generate_terrain
 
@@ -16,11 +16,7 @@ _TORCH_PARTS = {
     "HeightGrid": "pgmt.terrain.elevation",
 }
 
-
-def __getattr__(name: str):
-    if name in _TORCH_PARTS:
-        return getattr(importlib.import_module(_TORCH_PARTS[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_attributes(__name__, _TORCH_PARTS)
 
 
 __all__ = [
