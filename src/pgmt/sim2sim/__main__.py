@@ -1,6 +1,6 @@
 """Run an exported policy in plain MuJoCo, the way a deployment runs it: ``python -m
 pgmt.sim2sim POLICY.onnx --motion CLIP [--start S] [--duration S] [--terrain FAMILY:LEVEL]
-[--physics-hz HZ] [--mjcf G1.xml] [--video OUT.mp4] [--out RESULT.json]``.
+[--physics-hz HZ] [--mjcf G1.xml] [--push BODY:NS@S] [--video OUT.mp4] [--out RESULT.json]``.
 
 numpy, MuJoCo and onnxruntime only (no torch): one robot, observations built from its IMU
 and joint encoders and the file's metadata, the clip read and processed by `pgmt.motion`, and
@@ -8,7 +8,8 @@ evaluation's terminations and metrics (completion, body position and orientation
 RMSE, contact F1). The robot starts on the clip's frame at ``--start`` with nothing perturbed
 (no noise, delay, pushes or changed masses: the nominal robot). ``--physics-hz 1000`` steps the
 physics at 1 kHz under the same 50 Hz policy; ``--mjcf`` swaps in another model of the G1 (a
-mesh model, say) to show the gap between models.
+mesh model, say) to show the gap between models; ``--push`` kicks a body during the episode
+(`pgmt.sim2sim.pushes`; ``python -m pgmt.sim2sim.disturb`` sweeps impulses).
 """
 
 from __future__ import annotations
@@ -56,8 +57,22 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="WxH",
         help="video frame size in pixels (default 640x480)",
     )
+    p.add_argument("--push", type=push_arg, action="append", default=None,
+                   metavar="BODY:NS@S[:DEG]",
+                   help="an impulse (N s) on a body at a time (s), DEG from the robot's heading "
+                   "(0 forward, 90 left), e.g. pelvis:30@2:90; repeatable")  # fmt: skip
     p.add_argument("--out", default=None, help="write the result as JSON")
     return p
+
+
+def push_arg(text: str):
+    """``BODY:IMPULSE@TIME[:DIRECTION]`` (`pgmt.sim2sim.pushes.Push.parse`)."""
+    from pgmt.sim2sim.pushes import Push
+
+    try:
+        return Push.parse(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -80,6 +95,10 @@ def main(argv: list[str] | None = None) -> int:
           f"{m['length_steps']}/{m['horizon_steps']} steps; body pos error "
           f"{m['body_pos_err_m'] * 100:.1f} cm, ori {m['body_ori_err_deg']:.1f} deg, joint RMSE "
           f"{m['joint_rmse_rad']:.3f} rad, contact F1 {f1}")  # fmt: skip
+    for push in m.get("pushes", []):
+        back = push["recovery_s"]
+        print(f"  push {push['impulse_ns']:g} N s on {push['body']} at {push['at_s']:g} s: "
+              + ("not recovered" if back is None else f"recovered in {back:.2f} s"))
     return 0
 
 

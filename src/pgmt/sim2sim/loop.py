@@ -14,7 +14,7 @@ or when the state stops being finite; metrics are averaged over the steps before
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,6 +22,7 @@ import numpy as np
 from pgmt import quat_np as Q
 from pgmt import robot
 from pgmt.sim2sim.policy import DeploymentSpec, OnnxPolicy
+from pgmt.sim2sim.pushes import Push, PushSchedule, recovery_s
 from pgmt.sim2sim.reference import ReferenceStep, ReferenceTrack, planar_rotate
 from pgmt.sim2sim.world import World
 
@@ -81,13 +82,14 @@ class EpisodeRecord:
     tp: int = 0
     fp: int = 0
     fn: int = 0
-    ends: dict[str, int] = field(default_factory=dict)
+    pos_err_m: list[float] = field(default_factory=list)  # per active step
 
     def add(self, world: World, ref: ReferenceStep, contact_threshold_n: float) -> None:
         pos, quat = world.body_pos_w, world.body_quat_w
         p, q = _root_centric(pos, quat)
         p_ref, q_ref = _root_centric(ref.body_pos_w, ref.body_quat_w)
-        self.pos_sum += float(np.linalg.norm(p - p_ref, axis=-1).mean())
+        self.pos_err_m.append(float(np.linalg.norm(p - p_ref, axis=-1).mean()))
+        self.pos_sum += self.pos_err_m[-1]
         self.ori_sum += float(Q.quat_angle_between(q, q_ref).mean())
         q_j = world.data.qpos[world.qpos_adr]
         self.jsq_sum += float(np.mean((q_j - ref.joint_pos) ** 2))
@@ -230,8 +232,10 @@ def run_episode(
     spawn_xy: np.ndarray | None = None,
     contact_threshold_n: float = 5.0,
     on_step: Callable[[Controller, ReferenceStep, int], None] | None = None,
+    pushes: Sequence[Push] = (),
 ) -> dict:
-    """One episode of ``horizon_steps`` control steps from ``start_frame``; its metrics."""
+    """One episode of ``horizon_steps`` control steps from ``start_frame``; its metrics (with
+    ``pushes``: each push's recovery time, `pgmt.sim2sim.pushes`)."""
     ground = ground or FlatGround()
     ctl = Controller(policy, world, ground)
     ref = track.at(start_frame)
@@ -245,8 +249,12 @@ def run_episode(
         on_step(ctl, ref, 0)
     obs = ctl.observe(ref, first=True)
     fail_count = 0
+    dt = policy.spec.control_dt_s
+    schedule = PushSchedule(pushes, world, dt)
     for t in range(1, horizon_steps + 1):
-        world.step(ctl.targets(policy.act(obs)))
+        targets = ctl.targets(policy.act(obs))
+        schedule.apply(t)
+        world.step(targets)
         ref = track.at(start_frame + t)
         cause = _failure(world, ref, ground, terminations)
         fail_count = fail_count + 1 if cause else 0
@@ -259,7 +267,12 @@ def run_episode(
         obs = ctl.observe(ref, first=False)
         if on_step is not None:
             on_step(ctl, ref, t)
-    return record.summary()
+    world.data.xfrc_applied[:] = 0.0
+    out = record.summary()
+    if pushes:
+        out["pushes"] = [{**p.as_dict(), "recovery_s": recovery_s(p, record.pos_err_m, dt)}
+                         for p in pushes]  # fmt: skip
+    return out
 
 
 def _failure(world: World, ref: ReferenceStep, ground, cfg: Terminations) -> str | None:

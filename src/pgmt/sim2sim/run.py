@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -50,7 +51,24 @@ def physics_step(policy_dt_s: float, control_dt_s: float, physics_hz: float | No
     return dt, decimation
 
 
-def run(args: argparse.Namespace) -> dict[str, Any]:
+@dataclass
+class Setup:
+    """Everything one command's episodes share: the policy, the world, the clip and the ground."""
+
+    policy: OnnxPolicy
+    world: World
+    track: ReferenceTrack
+    start_frame: int
+    horizon_steps: int
+    terminations: Terminations
+    terrain: Any  # a pgmt.terrain.Terrain, or None: the floor plane
+    tile: tuple[int, int] | None
+    physics_dt_s: float
+    describe: dict[str, Any]  # what the result says of the setup
+
+
+def prepare(args: argparse.Namespace) -> Setup:
+    """The setup of ``args`` (the command's options); `Sim2SimError` naming the fix."""
     try:
         policy = OnnxPolicy(args.policy)
     except PolicyFileError as err:
@@ -83,32 +101,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         world = World(model, decimation, s.kp, s.kd, s.effort_limit)
     except ModelError as err:
         raise Sim2SimError(str(err)) from None
-    track = ReferenceTrack(clip, s.frame_offsets_steps)
-    spawn = None if tile is None else terrain.tile_center_w(*tile)
-    ground = terrain  # numpy height_at; None: the floor plane
-    recorder = None
-    if args.video:
-        from pgmt.render.gl import RenderUnavailable
-        from pgmt.render.video import VideoDependencyError, check_video
-        from pgmt.sim2sim.video import EpisodeVideo
-
-        try:
-            check_video(args.video, 1.0 / s.control_dt_s, args.size)
-            recorder = EpisodeVideo(args.video, s.control_dt_s, args.size, terrain, tile,
-                                    clip.name, args.contact_threshold)  # fmt: skip
-        except (ValueError, RenderUnavailable, VideoDependencyError) as err:
-            raise Sim2SimError(f"--video {args.video}: {err}") from None
-    try:
-        metrics = run_episode(
-            policy, world, track, start, horizon, Terminations.of(s.config, level),
-            ground=ground, spawn_xy=spawn, contact_threshold_n=args.contact_threshold,
-            on_step=None if recorder is None else recorder.frame,
-        )  # fmt: skip
-    finally:
-        if recorder is not None:
-            recorder.close()
     where = "floor" if tile is None else f"{args.terrain[0]} L{level} (tile {tile})"
-    return {
+    describe = {
         "policy": str(args.policy),
         "checkpoint": policy.metadata.get("checkpoint"),
         "clip": clip.name,
@@ -122,7 +116,48 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "imu": "free joint (ideal)" if world.ideal_imu else "imu_pelvis gyro + framequat",
         "physics_hz": 1.0 / dt,
         "control_hz": 1.0 / s.control_dt_s,
-        "robot": "nominal: no observation noise, delay, pushes or changed dynamics",
+        "robot": "nominal: no observation noise, delay or changed dynamics",
+    }
+    return Setup(policy, world, ReferenceTrack(clip, s.frame_offsets_steps), start, horizon,
+                 Terminations.of(s.config, level), terrain, tile, dt, describe)  # fmt: skip
+
+
+def episode(setup: Setup, contact_threshold_n: float = 5.0, pushes=(), on_step=None) -> dict:
+    """The metrics of one episode of ``setup`` (with ``pushes``, `pgmt.sim2sim.pushes.Push`)."""
+    t = setup.terrain
+    return run_episode(
+        setup.policy, setup.world, setup.track, setup.start_frame, setup.horizon_steps,
+        setup.terminations, ground=t, spawn_xy=None if t is None else t.tile_center_w(*setup.tile),
+        contact_threshold_n=contact_threshold_n, pushes=pushes, on_step=on_step,
+    )  # fmt: skip
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    setup = prepare(args)
+    s = setup.policy.spec
+    recorder = None
+    if args.video:
+        from pgmt.render.gl import RenderUnavailable
+        from pgmt.render.video import VideoDependencyError, check_video
+        from pgmt.sim2sim.video import EpisodeVideo
+
+        try:
+            check_video(args.video, 1.0 / s.control_dt_s, args.size)
+            recorder = EpisodeVideo(args.video, s.control_dt_s, args.size, setup.terrain,
+                                    setup.tile, setup.track.clip.name,
+                                    args.contact_threshold)  # fmt: skip
+        except (ValueError, RenderUnavailable, VideoDependencyError) as err:
+            raise Sim2SimError(f"--video {args.video}: {err}") from None
+    pushes = list(getattr(args, "push", None) or [])
+    try:
+        metrics = episode(setup, args.contact_threshold, pushes,
+                          None if recorder is None else recorder.frame)  # fmt: skip
+    finally:
+        if recorder is not None:
+            recorder.close()
+    return {
+        **setup.describe,
+        "pushes": [p.as_dict() for p in pushes],
         "video": None if recorder is None else str(recorder.path),
         "metrics": metrics,
     }
