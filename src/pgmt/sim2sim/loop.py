@@ -28,7 +28,6 @@ from pgmt.sim2sim.world import World
 
 ANCHOR = robot.BODY_NAMES.index(robot.ANCHOR_BODY_NAME)
 END_EFFECTORS = np.asarray([robot.BODY_NAMES.index(n) for n in robot.END_EFFECTOR_BODY_NAMES])
-FEET = np.asarray([robot.BODY_NAMES.index(n) for n in robot.FEET_BODY_NAMES])
 
 
 class FlatGround:

@@ -37,10 +37,10 @@ def training_terrain(config: dict[str, Any], seed: int):
     return generate_terrain(from_mapping(TerrainConfig, config.get("terrain")), seed=seed)
 
 
-def physics_step(policy_dt_s: float, control_dt_s: float, physics_hz: float | None):
-    """``(physics dt, decimation)`` for ``physics_hz`` (None: the exported step)."""
+def physics_step(exported_dt_s: float, control_dt_s: float, physics_hz: float | None):
+    """``(physics dt, decimation)`` for ``physics_hz`` (None: the exported physics step)."""
     if physics_hz is None:
-        return policy_dt_s, round(control_dt_s / policy_dt_s)
+        return exported_dt_s, round(control_dt_s / exported_dt_s)
     dt = 1.0 / physics_hz
     decimation = round(control_dt_s / dt)
     if decimation < 1 or abs(decimation * dt - control_dt_s) > 1e-9:
