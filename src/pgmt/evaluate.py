@@ -63,8 +63,7 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
             f"({'+ablation=' + trained.row if trained.row else 'no +ablation'}), or without "
             "+ablation for a result outside the table"
         )
-    # the protocol's env: the trained observation layout, the protocol's terrain and seeds,
-    # specs instead of samplers, no recovery starts, and a time-out beyond the horizon
+    # the protocol's env (`protocol_env_config`) on the protocol's terrain and seeds
     env_cfg = protocol_env_config(trained.env, state["stage"], ev.horizon_s, ev.randomization)
     num_episodes = len(ev.families) * len(ev.levels) * ev.episodes_per_cell
     eval_cfg = dataclasses.replace(cfg, env=env_cfg)
