@@ -236,3 +236,15 @@ def test_a_named_wandb_group_is_used_by_every_chunk(tmp_path, monkeypatch):
         _chunk(_smoke(tmp_path, *CHUNK, "trainer.loggers=[jsonl,wandb]",
                       "trainer.wandb_group=sweep-7"), tmp_path / "run")  # fmt: skip
     assert [c["group"] for c in calls] == ["sweep-7", "sweep-7"]
+
+
+@pytest.mark.slow
+def test_an_evaluation_reports_its_table_in_the_mirrors(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    trained = Path(run(_smoke(tmp_path), tmp_path / "train")["checkpoint"])
+    run(_smoke(tmp_path, "task=eval", f"checkpoint={trained}",
+               "trainer.loggers=[jsonl,tensorboard]"), tmp_path / "eval")  # fmt: skip
+    events = EventAccumulator(str(tmp_path / "eval" / "tensorboard" / "chunk@report"),
+                              size_guidance={"tensors": 0}).Reload()  # fmt: skip
+    assert "eval/by_family/text_summary" in events.Tags()["tensors"]

@@ -245,6 +245,7 @@ def _run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
     summary: dict[str, Any] = {"run_dir": str(run_dir)}
     if cfg.task == "eval":
         summary["result"] = str(_evaluate_locked(cfg, Path(cfg.checkpoint), run_dir, motions))
+        _report(cfg, run_dir, Path(cfg.checkpoint), summary)  # in the checkpoint's wandb group
         return summary
     if cfg.stage == "pretrain":
         final, stopped_by = train_stage(cfg, "pretrain", run_dir, motions)
