@@ -273,3 +273,13 @@ def test_a_nonfinite_action_ends_the_episode_at_once(files):
     assert m["terminated_early"] and m["end_cause"] == "nonfinite"
     assert m["length_steps"] == 3 and len(steps) == 4  # the NaN step is not counted
     assert np.isfinite(world.data.qpos).all()  # the NaN never reached the simulator
+
+
+def test_an_unknown_mujoco_gl_is_one_line(files, monkeypatch, capsys):
+    from pgmt.sim2sim.disturb import main as disturb
+
+    monkeypatch.setenv("MUJOCO_GL", "bogus")
+    for command in (main, disturb):
+        assert command([str(files["policies"]["pretrain"]), "--motion", str(files["clip"])]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error: MUJOCO_GL='bogus'") and "\n" not in err

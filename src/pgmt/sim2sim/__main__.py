@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 from pgmt.render.cli import positive_arg, size_arg, tile_arg
+from pgmt.render.gl import mujoco_gl_problem
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -77,6 +78,10 @@ def push_arg(text: str):
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    problem = mujoco_gl_problem()  # before anything imports MuJoCo, which fails on a bad value
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     from pgmt.sim2sim.run import Sim2SimError, run
 
     try:

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from pgmt.render.cli import positive_arg
+from pgmt.render.gl import mujoco_gl_problem
 
 
 def _floats(text: str) -> list[float]:
@@ -75,6 +76,10 @@ def sweep(args: argparse.Namespace) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    problem = mujoco_gl_problem()  # before anything imports MuJoCo, which fails on a bad value
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     from pgmt.sim2sim.run import Sim2SimError
 
     try:
