@@ -98,3 +98,16 @@ def test_training_shows_its_curve_in_both_mirrors(tmp_path, monkeypatch):
     assert images[-1].width > 100 and images[-1].height > 100
     (run,) = (tmp_path / "wandb").glob("offline-run-*")
     assert any(p.suffix == ".png" for p in run.rglob("*") if "media" in p.parts)
+
+
+def test_the_report_joins_the_named_group_or_the_checkpoints(tmp_path, monkeypatch):
+    from test_run_folders import _fake_wandb
+
+    calls = _fake_wandb(monkeypatch)
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    state = {"config": {}, "wandb_id": "id-run", "wandb_group": "run-abc"}
+    for group in (None, "sweep-7"):
+        with run_report(tmp_path, ["jsonl", "wandb"], state, group=group):
+            pass
+    assert [(c["name"], c["group"]) for c in calls] == [
+        (f"{tmp_path.name}@report", "run-abc"), (f"{tmp_path.name}@report", "sweep-7")]

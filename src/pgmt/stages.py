@@ -281,7 +281,7 @@ def _report(cfg: RunConfig, run_dir: Path, final: Path, summary: dict[str, Any])
     state = load_checkpoint(final, map_location="cpu")
     step = int(state.get("env_steps", 0))
     with run_report(run_dir, tr.loggers, state, tr.wandb_project, tr.wandb_entity,
-                    tr.wandb_tags) as media:  # fmt: skip
+                    tr.wandb_tags, tr.wandb_group) as media:  # fmt: skip
         if "video" in summary:
             media.video("videos/final", summary["video"], step)
         if "result" in summary:

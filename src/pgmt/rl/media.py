@@ -107,15 +107,16 @@ def run_report(
     project: str = "pgmt",
     entity: str | None = None,
     tags: Sequence[str] = (),
+    group: str | None = None,
 ) -> Iterator[Media]:
     """`Media` for a finished run's outputs, logged at its final env step: online into the
-    checkpoint's wandb run (``state["wandb_id"]``), offline into a run ``<folder>@report`` of the
-    checkpoint's group; TensorBoard into ``tensorboard/report``."""
+    checkpoint's wandb run (``state["wandb_id"]``), offline into a run ``<folder>@report`` of
+    ``group`` (None: the checkpoint's group); TensorBoard into ``tensorboard/report``."""
     wb = tb = None
     try:
         if "wandb" in loggers:
             wb = open_wandb(run_dir, "report", project, entity, list(tags), state.get("config"),
-                            state.get("wandb_id"), state.get("wandb_group"))  # fmt: skip
+                            state.get("wandb_id"), group or state.get("wandb_group"))  # fmt: skip
         if "tensorboard" in loggers:
             tb = open_tensorboard(run_dir, "report")
         yield Media(None if wb is None else wb.experiment, None if tb is None else tb.experiment)

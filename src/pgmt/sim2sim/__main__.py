@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 from pgmt.render.cli import positive_arg, size_arg, tile_arg
-from pgmt.render.gl import mujoco_gl_problem
+from pgmt.sim2sim.cli import gl_refused, push_arg
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -66,28 +66,14 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def push_arg(text: str):
-    """``BODY:IMPULSE@TIME[:DIRECTION]`` (`pgmt.sim2sim.pushes.Push.parse`)."""
-    from pgmt.sim2sim.pushes import Push
-
-    try:
-        return Push.parse(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(str(err)) from None
-
-
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    problem = mujoco_gl_problem()  # before anything imports MuJoCo, which fails on a bad value
-    if problem:
-        print(f"error: {problem}", file=sys.stderr)
+    if gl_refused():  # first: parsing --body and --push already loads MuJoCo
         return 2
-    from pgmt.sim2sim.run import Sim2SimError, run
+    args = build_parser().parse_args(argv)
+    from pgmt.sim2sim.run import carried_out, run
 
-    try:
-        result = run(args)
-    except Sim2SimError as err:
-        print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
+    result = carried_out(lambda: run(args))
+    if result is None:
         return 2
     text = json.dumps(result, indent=2)
     if args.out:

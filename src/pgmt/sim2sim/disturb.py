@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from pgmt.render.cli import positive_arg
-from pgmt.render.gl import mujoco_gl_problem
+from pgmt.sim2sim.cli import body_arg, gl_refused
 
 
 def _floats(text: str) -> list[float]:
@@ -38,7 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--motion", required=True, help="a clip file (LAFAN1-G1 CSV, npz)")
     p.add_argument("--start", type=float, default=0.0, help="start time in the clip (s)")
     p.add_argument("--duration", type=positive_arg, default=6.0, help="episode length (s)")
-    p.add_argument("--body", default="pelvis", help="the pushed body (pgmt.robot.BODY_NAMES)")
+    p.add_argument("--body", type=body_arg, default="pelvis",
+                   help="the pushed body (pgmt.robot.BODY_NAMES)")  # fmt: skip
     p.add_argument("--impulses", type=_floats, default=[0.0, 10.0, 20.0, 30.0, 40.0],
                    help="impulses to try (N s)")  # fmt: skip
     p.add_argument("--directions", type=_floats, default=[0.0, 90.0, 180.0, 270.0],
@@ -75,17 +76,13 @@ def sweep(args: argparse.Namespace) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    problem = mujoco_gl_problem()  # before anything imports MuJoCo, which fails on a bad value
-    if problem:
-        print(f"error: {problem}", file=sys.stderr)
+    if gl_refused():  # first: parsing --body and --push already loads MuJoCo
         return 2
-    from pgmt.sim2sim.run import Sim2SimError
+    args = build_parser().parse_args(argv)
+    from pgmt.sim2sim.run import carried_out
 
-    try:
-        table = sweep(args)
-    except (Sim2SimError, ValueError) as err:
-        print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
+    table = carried_out(lambda: sweep(args))
+    if table is None:
         return 2
     if args.out:
         Path(args.out).write_text(json.dumps(table, indent=2) + "\n")

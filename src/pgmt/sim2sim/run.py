@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,6 +17,15 @@ from pgmt.sim2sim.world import ModelError, World, build_model, load_spec
 
 class Sim2SimError(ValueError):
     """A request the loop cannot carry out; the message names the fix."""
+
+
+def carried_out(work: Callable[[], Any]) -> Any | None:
+    """``work()``, or None after a one-line error on stderr where it raised `Sim2SimError`."""
+    try:
+        return work()
+    except Sim2SimError as err:
+        print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
+        return None
 
 
 def load_clip(path: str, control_dt_s: float):
