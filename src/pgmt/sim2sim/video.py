@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pgmt.render.draw import Decor
 from pgmt.sim2sim.loop import ANCHOR, Controller
 from pgmt.sim2sim.reference import ReferenceStep
 
@@ -33,8 +34,6 @@ class EpisodeVideo:
         self.contact_threshold_n = contact_threshold_n
 
     def frame(self, ctl: Controller, ref: ReferenceStep, step: int) -> None:
-        from pgmt.render.draw import Decor
-
         w = ctl.world
         qpos = np.concatenate((w.data.qpos[:7], w.data.qpos[w.qpos_adr]))
         ghost = np.concatenate((ref.body_pos_w[ANCHOR] + (*ctl.ref_offset_xy, ctl.ground_z),
