@@ -256,3 +256,39 @@ def test_reference_frames_hold_the_last_frame(files):
                                track.root_vel_h, atol=1e-5)  # fmt: skip
     forward = track.root_vel_h[:, 0]
     assert np.median(forward) > 0.3  # walking forward: along the heading, at walking speed
+
+
+def test_a_nonfinite_action_ends_the_episode_at_once(files):
+    from pgmt.motion import process_clip, read_clip
+    from pgmt.sim2sim.loop import Terminations, run_episode
+    from pgmt.sim2sim.policy import OnnxPolicy
+    from pgmt.sim2sim.reference import ReferenceTrack
+    from pgmt.sim2sim.world import World, build_model, load_spec
+
+    policy = OnnxPolicy(files["policies"]["pretrain"])
+    s = policy.spec
+    steps = []
+
+    class Failing:  # the real policy for three steps, then NaN
+        spec = s
+
+        def act(self, obs):
+            steps.append(obs)
+            return policy.act(obs) if len(steps) <= 3 else np.full(29, np.nan)
+
+    world = World(build_model(load_spec(None)), s.decimation, s.kp, s.kd, s.effort_limit)
+    track = ReferenceTrack(process_clip(read_clip(files["clip"])), s.frame_offsets_steps)
+    m = run_episode(Failing(), world, track, 0, 50, Terminations.of(s.config, 0))
+    assert m["terminated_early"] and m["end_cause"] == "nonfinite"
+    assert m["length_steps"] == 3 and len(steps) == 4  # the NaN step is not counted
+    assert np.isfinite(world.data.qpos).all()  # the NaN never reached the simulator
+
+
+def test_an_unknown_mujoco_gl_is_one_line(files, monkeypatch, capsys):
+    from pgmt.sim2sim.disturb import main as disturb
+
+    monkeypatch.setenv("MUJOCO_GL", "bogus")
+    for command in (main, disturb):
+        assert command([str(files["policies"]["pretrain"]), "--motion", str(files["clip"])]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error: MUJOCO_GL='bogus'") and "\n" not in err
