@@ -171,17 +171,17 @@ def test_episode_draws_ranges_and_determinism():
 def test_proprio_layout_pinned():
     parts = {name: torch.full((2, s.stop - s.start), float(i + 1))
              for i, (name, s) in enumerate(ob.PROPRIO_SLICES.items())}  # fmt: skip
-    o = ob.proprio(**{
-        "anchor_ori": parts["anchor_ori"], "ang_vel_b": parts["ang_vel"],
-        "joint_pos_rel": parts["joint_pos"], "joint_vel": parts["joint_vel"],
-        "prev_action": parts["prev_action"],
-    })  # fmt: skip
+    o = ob.proprio(**dict(reversed(parts.items())))  # placed by name, not by argument order
     assert o.shape == (2, 96)
     assert [(s.start, s.stop) for s in ob.PROPRIO_SLICES.values()] == [
         (0, 6), (6, 9), (9, 38), (38, 67), (67, 96)
     ]  # fmt: skip
     for i, s in enumerate(ob.PROPRIO_SLICES.values()):
         assert (o[:, s] == i + 1).all()
+    with pytest.raises(ValueError, match="'joint_vel' has 28 values"):
+        ob.proprio(**{**parts, "joint_vel": torch.zeros(2, 28)})
+    with pytest.raises(ValueError, match="the layout has"):
+        ob.proprio(**{k: v for k, v in parts.items() if k != "ang_vel"})
     ref = ob.reference_frames(torch.ones(2, 5, 29), torch.full((2, 5, 29), 2.0),
                               torch.full((2, 5, 2), 3.0))  # fmt: skip
     assert ref.shape == (2, 5, 61)

@@ -49,7 +49,7 @@ class EpisodeStatsMixin:
         s["length"] += (self.step_count.to(torch.float32) * d).sum()
         timeout = truncated & (self.step_count >= self.horizon_steps)
         s["timeouts"] += (timeout & done).sum()
-        s["ends"][3] += (truncated & ~timeout & done).sum()  # the clip ended first
+        s["ends"][len(tm.FAILURE_TESTS)] += (truncated & ~timeout & done).sum()  # the clip ended first
         s["failures"] += terminated.sum()
         s["nonfinite"] += (self._nonfinite & done).sum()
         s["returns"] += (self.episode_return * d.unsqueeze(-1)).sum(0)
@@ -88,8 +88,9 @@ class EpisodeStatsMixin:
             out["episode/failure_rate"] = math.nan
             for name in self.reward_groups:
                 out[f"episode/return/{name}"] = math.nan
-        ends = dict(zip(END_CAUSES, [*s["ends"][:3].tolist(), float(s["nonfinite"]),
-                                     float(s["timeouts"]), float(s["ends"][3])], strict=True))  # fmt: skip
+        t = len(tm.FAILURE_TESTS)  # "ends": each failure test's count, then clip ends
+        ends = dict(zip(END_CAUSES, [*s["ends"][:t].tolist(), float(s["nonfinite"]),
+                                     float(s["timeouts"]), float(s["ends"][t])], strict=True))  # fmt: skip
         for cause, n in ends.items():
             out[f"episode/end/{cause}"] = n / c if c > 0 else math.nan
         steps = float(s["term_steps"])

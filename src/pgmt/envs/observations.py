@@ -39,13 +39,13 @@ PROPRIO_SLICES: dict[str, slice] = {
     "joint_vel": slice(38, 67),
     "prev_action": slice(67, 96),
 }
-PROPRIO_DIM = 96
+PROPRIO_DIM = max(s.stop for s in PROPRIO_SLICES.values())
 REFERENCE_SLICES: dict[str, slice] = {
     "joint_pos": slice(0, 29),
     "joint_vel": slice(29, 58),
     "corrected_vel": slice(58, 61),
 }
-REFERENCE_DIM = 61
+REFERENCE_DIM = max(s.stop for s in REFERENCE_SLICES.values())
 
 
 def observation_shapes(
@@ -76,18 +76,17 @@ def anchor_ori_6d_from_matrices(rot_robot: Tensor, rot_ref: Tensor) -> Tensor:
     return m.transpose(-1, -2).reshape(-1, 6)  # columns 0 then 1
 
 
-def proprio(
-    anchor_ori: Tensor,
-    ang_vel_b: Tensor,
-    joint_pos_rel: Tensor,
-    joint_vel: Tensor,
-    prev_action: Tensor,
-) -> Tensor:
-    """o_t ``[N, 96]`` from its parts ``[N, 6]``, ``[N, 3]``, ``[N, 29]``, ``[N, 29]``, ``[N, 29]``."""
-    out = torch.cat((anchor_ori, ang_vel_b, joint_pos_rel, joint_vel, prev_action), dim=-1)
-    if out.shape[-1] != PROPRIO_DIM:
-        raise ValueError(f"proprio parts sum to {out.shape[-1]} values, expected {PROPRIO_DIM}")
-    return out
+def proprio(**parts: Tensor) -> Tensor:
+    """o_t ``[N, 96]`` from its parts by name (`PROPRIO_SLICES`: ``anchor_ori [N, 6]``,
+    ``ang_vel [N, 3]``, ``joint_pos [N, 29]`` (relative to the default pose), ``joint_vel``,
+    ``prev_action``), placed in the table's order."""
+    if parts.keys() != PROPRIO_SLICES.keys():
+        raise ValueError(f"proprio parts {sorted(parts)}; the layout has {list(PROPRIO_SLICES)}")
+    for name, sl in PROPRIO_SLICES.items():
+        if parts[name].shape[-1] != sl.stop - sl.start:
+            raise ValueError(f"proprio part {name!r} has {parts[name].shape[-1]} values; its "
+                             f"slice {sl.start}:{sl.stop} holds {sl.stop - sl.start}")  # fmt: skip
+    return torch.cat([parts[name] for name in PROPRIO_SLICES], dim=-1)
 
 
 MEASURED = slice(0, PROPRIO_SLICES["prev_action"].start)

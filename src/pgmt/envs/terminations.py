@@ -15,6 +15,8 @@ clip's end are truncations (bootstrap), never terminations.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 from torch import Tensor
 
@@ -48,17 +50,22 @@ def ee_height_failure(state: TrackingState, threshold: float) -> Tensor:
     return (err.abs() > threshold).any(-1)
 
 
-FAILURE_TESTS = ("anchor_height", "anchor_ori", "ee_height")
+FailureFn = Callable[[TrackingState, float], Tensor]
+
+FAILURE_TERMS: dict[str, FailureFn] = {
+    "anchor_height": anchor_height_failure,
+    "anchor_ori": anchor_ori_failure,
+    "ee_height": ee_height_failure,
+}
+"""the failure tests by name; each name is also its threshold's field of `TerminationConfig`"""
+FAILURE_TESTS = tuple(FAILURE_TERMS)
 """the failure tests, in the column order of `failure_tests`"""
 
 
 def failure_tests(state: TrackingState, cfg: TerminationConfig) -> Tensor:
-    """``[N, 3]`` bool: each failure test of `FAILURE_TESTS` this step."""
-    return torch.stack((
-        anchor_height_failure(state, cfg.anchor_height),
-        anchor_ori_failure(state, cfg.anchor_ori),
-        ee_height_failure(state, cfg.ee_height),
-    ), dim=-1)  # fmt: skip
+    """``[N, T]`` bool: each failure test of `FAILURE_TESTS` this step."""
+    return torch.stack([test(state, getattr(cfg, name)) for name, test in FAILURE_TERMS.items()],
+                       dim=-1)  # fmt: skip
 
 
 def tracking_failure(state: TrackingState, cfg: TerminationConfig) -> Tensor:

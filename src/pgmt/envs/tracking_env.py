@@ -36,23 +36,22 @@ from pgmt.envs import terminations as tm
 from pgmt.envs.autoreset import FastAutoresetMixin
 from pgmt.envs.config import EnvConfig
 from pgmt.envs.episode_stats import EpisodeStatsMixin
+from pgmt.envs.episodes import EpisodeSpecs, EpisodeStartMixin
 from pgmt.envs.ground import GroundGrid
 from pgmt.envs.layout import g1_layout
 from pgmt.envs.recovery import RecoveryPool, RecoverySchedule
-from pgmt.envs.reference import ReferenceReader
+from pgmt.envs.reference import ClipSource, ReferenceSource, check_source
 from pgmt.envs.rewards import RewardManager
 from pgmt.envs.segments import Readouts, SegmentedStepMixin
 from pgmt.envs.state import TrackingState
-from pgmt.selection import is_mask, put, rows, take
+from pgmt.selection import is_mask
 from pgmt.sim.base import concrete_device
 from pgmt.terrain.config import FAMILIES
 
-_NO_SPEC = -1
-SPEC_FIELDS = {"clip": 0, "frame": 1, "seed": 2, "level": 3, "col": 4}
-"""columns of the pending episode specs ``[N, 5]`` (long; `_NO_SPEC` where none is pending)"""
 
-
-class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, EnvBase):
+class TrackingEnv(
+    EpisodeStartMixin, FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, EnvBase
+):
     """Batched G1 motion tracking over ``pgmt.sim`` (either backend), stage 1 or 2.
 
     Args:
@@ -64,6 +63,8 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
             sampling otherwise).
         curriculum, elevation: ``TerrainCurriculum`` / ``ElevationMap`` (stage ``inject``).
         recovery_pool: a ``RecoveryPool`` (None: loaded from ``cfg.recovery.pool_path`` if set).
+        reference: where every reference read comes from (`pgmt.envs.reference`; None: the
+            clips of ``motions``). ``motions`` still holds the episodes' clip bookkeeping.
     """
 
     _torchrl_native_autoreset = True
@@ -79,6 +80,7 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
         curriculum=None,
         elevation=None,
         recovery_pool: RecoveryPool | None = None,
+        reference: ReferenceSource | None = None,
     ) -> None:
         device = concrete_device(cfg.device)
         n = cfg.num_envs
@@ -101,7 +103,10 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
         self.sim = sim
         self.dt = float(sim.control_dt)
         self.frame_ratio = self.dt * float(motions.fps)  # motion frames per control step
-        self.reference = ReferenceReader(motions, cfg.num_future, self.frame_ratio)
+        self.reference = (reference if reference is not None
+                          else ClipSource(motions, cfg.num_future, self.frame_ratio))
+        if reference is not None:
+            check_source(reference, cfg.num_future, self.frame_ratio)
         self.integer_frames = self.reference.integer
         # stage 1 tracks pure velocity; position correction is a stage-2 feature
         self._pos_corr = (
@@ -243,7 +248,7 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
         self._episode_block = torch.zeros(n, len(FAMILIES) + 3, **f32)
         self.history = ob.HistoryBuffer(n, cfg.history_len, ob.PROPRIO_DIM, device)
         self.episode_return = torch.zeros(n, len(self.reward_groups), **f32)
-        self._pending = torch.full((n, len(SPEC_FIELDS)), _NO_SPEC, **lg)  # SPEC_FIELDS
+        self.pending_specs = EpisodeSpecs(n, device)
         self._spec_episode = torch.zeros(n, **lg)  # 1: the current episode came from a spec
         self._stats = self._zero_stats()
         self._priv = ob.privileged_layout(robot.NUM_BODIES)
@@ -286,48 +291,6 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
         if seed is not None:
             self._seed = int(seed)
             self._gen.manual_seed(int(seed))
-
-    # ---- episode specs (evaluation) ----------------------------------------------------------
-    def set_episode_specs(
-        self,
-        env_ids: Tensor,
-        clip_ids: Tensor,
-        start_frames: Tensor,
-        episode_seeds: Tensor,
-        terrain_levels: Tensor | None = None,
-        terrain_cols: Tensor | None = None,
-    ) -> None:
-        """Fix the *next* episode of envs ``env_ids [M]``: consumed at that env's next reset.
-
-        ``terrain_levels/cols [M]`` pick the tile (stage ``inject`` with a terrain); episodes
-        from specs never start from the recovery pool and don't move curricula or samplers.
-        """
-        dev = self.device
-        env_ids = torch.as_tensor(env_ids, dtype=torch.long, device=dev)
-        vals = [clip_ids, start_frames, episode_seeds]
-        vals += [terrain_levels if terrain_levels is not None else torch.full_like(env_ids, 0)]
-        vals += [terrain_cols if terrain_cols is not None else torch.full_like(env_ids, _NO_SPEC)]
-        cols = [torch.as_tensor(v, dtype=torch.long, device=dev).reshape(-1) for v in vals]
-        if any(c.shape != env_ids.shape for c in cols):
-            raise ValueError("episode spec fields must all have the shape of env_ids [M]")
-        clip_ids, _, seeds, lv, col = cols  # SPEC_FIELDS
-        if bool((clip_ids < 0).any() | (clip_ids >= self.motions.num_clips).any()):
-            raise ValueError(f"clip ids must lie in [0, {self.motions.num_clips})")
-        if bool((seeds < 0).any()):
-            raise ValueError("episode seeds must be >= 0")
-        if terrain_cols is not None:
-            if self.terrain is None:
-                raise ValueError("terrain_levels/cols given, but this env has no terrain")
-            tiled = col != _NO_SPEC
-            nl, nc = self.terrain.num_levels, self.terrain.num_cols
-            if bool(
-                ((lv[tiled] < 0) | (lv[tiled] >= nl) | (col[tiled] < 0) | (col[tiled] >= nc)).any()
-            ):
-                raise ValueError(
-                    f"terrain tiles must lie in levels [0, {nl}) and columns [0, {nc}) "
-                    f"(or column {_NO_SPEC}: the curriculum's tile)"
-                )
-        self._pending[env_ids] = torch.stack(cols, dim=-1)
 
     def eval_readout(self) -> dict[str, Tensor]:
         """Robot and reference state after the last step, as evaluation metrics compare them.
@@ -445,7 +408,7 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
             values = torch.nan_to_num(torch.stack(list(terms.values())), 0.0, 0.0, 0.0)
             self._stats["terms"] += values.sum(-1)
         self._stats["term_steps"] += reward.shape[0]
-        tests = tm.failure_tests(state, cfg.terminations)  # [N, 3]
+        tests = tm.failure_tests(state, cfg.terminations)  # [N, len(tm.FAILURE_TESTS)]
         failing = tests.any(-1)
         self.fail_count.copy_(tm.update_failure_count(self.fail_count, failing))
         in_grace = self.recovering & (self.step_count <= self.grace_steps)
@@ -456,7 +419,8 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
         nonfinite = nonfinite | ~(torch.isfinite(sim.qpos).all(-1) & torch.isfinite(sim.qvel).all(-1))
         self._nonfinite.copy_(nonfinite)
         # the tests that ended each tracking failure (several may hold at once)
-        self._stats["ends"][:3] += (tests & (terminated & ~nonfinite).unsqueeze(-1)).sum(0)
+        ended = tests & (terminated & ~nonfinite).unsqueeze(-1)
+        self._stats["ends"][: tests.shape[-1]] += ended.sum(0)
         terminated = terminated | nonfinite
         truncated = tm.time_out(self.step_count, self.horizon_steps)
         if cfg.terminations.end_of_clip == "truncate":
@@ -612,8 +576,9 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
         sim = self.sim if sim is None else sim
         rot = R.quat_to_matrix(state.anchor_quat_w)  # [N, 3, 3]
         anchor_ori = ob.anchor_ori_6d_from_matrices(rot, self._ref.root_rot_w)
-        proprio = ob.proprio(anchor_ori, sim.qvel[:, 3:6], state.joint_pos - self._default_q,
-                             state.joint_vel, self.prev_action)  # [N, 96]  # fmt: skip
+        proprio = ob.proprio(anchor_ori=anchor_ori, ang_vel=sim.qvel[:, 3:6],
+                             joint_pos=state.joint_pos - self._default_q,
+                             joint_vel=state.joint_vel, prev_action=self.prev_action)  # fmt: skip
         if self.cfg.randomization.enabled:  # on what the sensors read, not the previous action
             noise = rnd.observation_noise(self.episode_seed, self.step_count, self._noise_scale)
             m = ob.MEASURED
@@ -652,203 +617,6 @@ class TrackingEnv(FastAutoresetMixin, SegmentedStepMixin, EpisodeStatsMixin, Env
         if push_history:
             self.history.push(proprio)
         return obs
-
-    # ---- episode bookkeeping ---------------------------------------------------------------
-    def _reset_envs(self, mask: Tensor) -> Tensor:
-        """Start new episodes in the envs where ``mask [N]`` is set; returns the selection.
-
-        With ``sync_free`` the selection is ``mask`` itself: every env's new episode is drawn
-        and only the masked ones are kept (no host read); otherwise it is ``mask``'s indices
-        ``[M]``. Either way the same per-episode arithmetic runs on the selected rows.
-        """
-        sel = mask if self.sync_free else mask.nonzero().squeeze(-1)
-        if not self.sync_free and sel.numel() == 0:
-            return sel
-        qpos, qvel = self._start_episodes(sel)
-        self.sim.reset(sel, qpos, qvel)
-        self._finish_episodes(sel)
-        return sel
-
-    def _start_episodes(self, sel: Tensor) -> tuple[Tensor, Tensor]:
-        """Draw the new episodes of selection ``sel`` (`pgmt.selection`): clip, start, tile,
-        randomised dynamics (written to the sim); returns their first state ``(qpos, qvel)``
-        for `BatchedSim.reset`. The generator draws happen here; the rest is
-        `_start_from_uniforms`, compiled with ``cfg.compile`` on the mask path (static
-        shapes)."""
-        m = rows(sel)
-        u_env = torch.rand(m, 2, generator=self._gen, device=self.device)  # clip, start frame
-        u_tile = None
-        if self.curriculum is not None:  # family redraw, column
-            u_tile = torch.rand(m, 2, generator=self.curriculum.generator, device=self.device)
-        if self.cfg.compile and is_mask(sel):
-            return self._compiled_part("start")(sel, u_env, u_tile)
-        return self._start_from_uniforms(sel, u_env, u_tile)
-
-    def _start_from_uniforms(
-        self, sel: Tensor, u_env: Tensor, u_tile: Tensor | None
-    ) -> tuple[Tensor, Tensor]:
-        """`_start_episodes` given its uniforms ``u_env [·, 2]`` (the env's generator) and
-        ``u_tile [·, 2]`` (the curriculum's, with one)."""
-        ids = self._all_ids if is_mask(sel) else sel
-        m = rows(sel)
-        cfg, dev = self.cfg, self.device
-        pending = take(self._pending, sel)  # [·, 5] SPEC_FIELDS (indices: already a copy)
-        if is_mask(sel):
-            pending = pending.clone()
-        spec_clip, spec_frame, spec_seed, spec_level, spec_col = pending.unbind(-1)  # SPEC_FIELDS
-        has_spec = spec_clip != _NO_SPEC
-        put(self._pending, sel, _NO_SPEC)
-        put(self._spec_episode, sel, has_spec.long())
-        episode_index = take(self.episode_index, sel) + 1
-        put(self.episode_index, sel, episode_index)
-        train_seed = rnd.training_episode_seed(self._seed, ids, episode_index)
-        seed = torch.where(has_spec, spec_seed, train_seed)
-        put(self.episode_seed, sel, seed)
-
-        # clip and start frame
-        if self.sampler is not None:
-            clip, start = self.sampler.sample(m, u=u_env)
-        else:  # uniform over clips, then over the clip's frames
-            num_clips = self.motions.num_clips
-            clip = (u_env[:, 0] * num_clips).long().clamp_max(num_clips - 1)
-            start = (u_env[:, 1] * self.motions.num_frames[clip].to(torch.float32)).long()
-        clip = torch.where(has_spec, spec_clip, clip.to(dev).long())
-        last = self.motions.num_frames[clip] - 1
-        start = torch.minimum(torch.where(has_spec, spec_frame, start.to(dev).long()), last)
-        start = start.clamp_min(0)
-        put(self.clip_id, sel, clip)
-        put(self.start_frame, sel, start)
-        put(self.step_count, sel, 0)
-
-        # terrain tile, and where on it the reference goes (`pgmt.envs.placement`)
-        spawn_xy = torch.zeros(m, 2, device=dev)
-        ground0 = torch.zeros(m, device=dev)
-        family = torch.zeros(m, dtype=torch.long, device=dev)
-        level = torch.zeros(m, dtype=torch.long, device=dev)
-        tile = torch.zeros(m, dtype=torch.long, device=dev)  # level * columns + column
-        if self.terrain is not None:
-            centre = torch.zeros(m, 2, device=dev)
-            col = torch.zeros(m, dtype=torch.long, device=dev)
-            if self.curriculum is not None:
-                if self._compat_table is not None:  # behaviour-terrain rule by motion tag
-                    compat = self._compat_table[self.motions.tag_ids[clip]]
-                    self.curriculum.make_compatible(sel, compat, u=u_tile)
-                centre = self.curriculum.tile_centre_w(sel).to(dev, torch.float32)
-                family = take(self.curriculum.family, sel).to(dev).long()
-                level = take(self.curriculum.level, sel).to(dev).long()
-                col = take(self.curriculum.col, sel).to(dev).long()
-            spec_tile = has_spec & (spec_col != _NO_SPEC)
-            spec_level, spec_col = spec_level.clamp_min(0), spec_col.clamp_min(0)
-            centre = torch.where(spec_tile[:, None], self._tile_center_w[spec_level, spec_col],
-                                 centre)  # fmt: skip
-            family = torch.where(spec_tile, self._tile_family[spec_level, spec_col], family)
-            level = torch.where(spec_tile, spec_level, level)
-            tile = level * self.terrain.num_cols + torch.where(spec_tile, spec_col, col)
-            pc = cfg.placement
-            pts = pl.window_points(self.motions, self._window_xy, clip, start,
-                                   self._window_frames, pc.window_samples)  # [·, S, 3, 2]
-            u_place = rnd.counter_uniform(seed, 0, rnd.PURPOSE["placement"], 2 * pc.candidates)
-            placed = pl.place(self.ground, centre, pts[:, :, 0], pts[:, :, 1:], u_place, pc,
-                              self._foot_patch)  # fmt: skip
-            spawn_xy, ground0 = placed.spawn_xy_w, placed.ground_z
-            put(self.ref_nonflat_share, sel, placed.nonflat_share)
-        put(self.family, sel, family)
-        put(self.level, sel, level)
-        if self.inject:
-            put(self.term_delay, sel, tm.termination_delay(level, cfg.terminations))
-            for name, shift in self.relaxation.shifts(self.family, self.level).items():
-                self.relax_shift[name].copy_(shift)
-        else:
-            put(self.term_delay, sel, cfg.terminations.delay_base_steps)
-
-        # randomisation draws
-        rz = cfg.randomization
-        d = rnd.draw_episode(seed, rz, robot.NUM_BODIES, self._com_ids.numel(), robot.NUM_JOINTS,
-                             self.dt)  # fmt: skip
-        put(self.action_delay, sel, d.action_delay.clamp(0, self.action_ring.shape[1] - 1))
-        put(self.encoder_bias, sel, d.encoder_bias)
-        put(self._measured_bias, sel, ob.on_measured_part("joint_pos", d.encoder_bias))
-        put(self.push_interval, sel, d.push_interval)
-        if rz.enabled:
-            put(self.friction, sel, d.friction)
-            self.sim.set_friction(sel, d.friction)
-            self.sim.set_body_mass(sel, self.sim.default_body_mass * d.mass_scale)
-            com = self.sim.default_body_com_b.expand(m, -1, -1).clone()
-            com[:, self._com_ids] += d.com_offset_b
-            self.sim.set_body_com(sel, com)
-
-        # initial state: on the reference (perturbed), or from the recovery pool
-        ref = self.reference.read_frame(clip, start)  # the first frame only
-        self._start_ref = ref  # the index path's _finish_episodes reads the same frames
-        ref_root_w = ref.body_pos_w[:, 0]
-        ref_root_quat_w = ref.body_quat_w[:, 0]
-        dyaw = R.quat_from_yaw(d.init_root[:, 2])
-        qpos = torch.empty(m, 36, device=dev)
-        qpos[:, :2] = spawn_xy + d.init_root[:, :2]
-        qpos[:, 2] = ref_root_w[:, 2] + ground0
-        qpos[:, 3:7] = R.quat_mul(dyaw, ref_root_quat_w)
-        lim = self.layout.joint_limits
-        qpos[:, 7:] = torch.minimum(torch.maximum(ref.joint_pos + d.init_joint_pos, lim[:, 0]),
-                                    lim[:, 1])  # fmt: skip
-        qvel = torch.empty(m, 35, device=dev)
-        qvel[:, :3] = R.quat_apply(dyaw, ref.body_lin_vel_w[:, 0]) + d.init_root[:, 3:6]
-        qvel[:, 3:6] = (
-            R.quat_apply_inverse(ref_root_quat_w, ref.body_ang_vel_w[:, 0]) + d.init_root[:, 6:9]
-        )
-        qvel[:, 6:] = ref.joint_vel
-        rec = torch.zeros(m, dtype=torch.bool, device=dev)
-        ref_start_xy = spawn_xy  # where the reference's root starts
-        pool = self.recovery_pool
-        if pool is not None:
-            u = rnd.counter_uniform(seed, 0, rnd.PURPOSE["recovery"], 2)
-            rec = (u[:, 0] < self.recovery.fraction) & ~has_spec
-            if self.sync_free or bool(rec.any()):
-                if pool.tiles is None:  # flat pool: placed at the spawn point
-                    pq, pv = pool.pick(u[:, 1], spawn_xy, ground0, d.init_root[:, 2])
-                else:  # terrain pool: a state of the episode's tile, where it lay
-                    pq, pv, found = pool.pick_on_tile(u[:, 1], tile)
-                    rec = rec & found
-                    ref_start_xy = torch.where(rec[:, None], pq[:, :2], spawn_xy)
-                qpos = torch.where(rec[:, None], pq, qpos)
-                qvel = torch.where(rec[:, None], pv, qvel)
-        put(self.ref_offset_w, sel, torch.nn.functional.pad(ref_start_xy - ref_root_w[:, :2], (0, 1)))
-        put(self.recovering, sel, rec)
-        put(self._episode_block, sel, ob.episode_block(
-            family[:, None] == self._family_ids, level, rec,
-            take(self.friction, sel),
-        ))  # fmt: skip
-        s = self._stats
-        chosen = sel if is_mask(sel) else None
-        s["starts"] += m if chosen is None else chosen.sum()
-        s["recovery_starts"] += (rec if chosen is None else rec & chosen).sum()
-        return qpos, qvel
-
-    def _finish_episodes(self, sel: Tensor) -> None:
-        """Per-episode buffers of selection ``sel`` after the sim reset them (compiled with
-        ``cfg.compile`` on the mask path)."""
-        if self.cfg.compile and is_mask(sel):
-            self._compiled_part("finish")(sel, Readouts(self.sim, contact=False))
-        else:
-            self._finish_from(sel, self.sim)
-
-    def _finish_from(self, sel: Tensor, sim) -> None:
-        """`_finish_episodes` with the sim's read-outs ``sim`` (the sim, or `Readouts`)."""
-        if self.sync_free:  # (its segments run as separate CUDA graphs: read again)
-            ref = self.reference.read_frame(take(self.clip_id, sel), take(self.start_frame, sel))
-        else:  # the frames _start_episodes just read for the same selection
-            ref = self._start_ref
-        for buf in (self.action_ring, self.prev_action, self.episode_return, self.phase_time):
-            put(buf, sel, 0.0)
-        put(self.fail_count, sel, 0)
-        if self.elevation is not None:
-            self.elevation.reset(sel, episode_ids=take(self.episode_seed, sel))
-        body_lin_vel_w = take(sim.body_lin_vel_w, sel)
-        ee = self.layout.end_effectors
-        put(self.prev_anchor_lin_vel, sel, body_lin_vel_w[:, self.layout.anchor])
-        put(self.prev_ee_vel, sel, body_lin_vel_w[:, ee])
-        put(self.prev_ref_ee_vel, sel, ref.body_lin_vel_w[:, ee])
-        # a reset world has no contact forces until it steps: its reference's contacts stand in
-        put(self.prev_contact, sel, ref.contacts.bool())
 
     # ---- diagnostics and checkpoints -------------------------------------------------------
     def state_dict(self, *args, **kwargs) -> dict:  # type: ignore[override]

@@ -17,6 +17,11 @@ from pgmt.motion.formats import MotionFormatError
 from pgmt.motion.process import ProcessedClip
 
 
+def future_offsets(num_future: int, device: torch.device | str = "cpu") -> Tensor:
+    """The future reference frames' offsets ``2**k - 1`` (frames), ``k < num_future``: ``[K]``."""
+    return 2 ** torch.arange(num_future, device=device) - 1
+
+
 @dataclass
 class MotionFrame:
     """Reference state at query points; leading dims ``[..]`` = ``[N]`` or ``[N, K]``."""
@@ -164,7 +169,7 @@ class MotionLibrary:
 
     def future_offsets(self, num_future: int) -> Tensor:
         """Frame offsets ``2**k - 1`` for ``k < num_future``; shape ``[K]``."""
-        return 2 ** torch.arange(num_future, device=self.device) - 1
+        return future_offsets(num_future, self.device)
 
     def query_future(self, clip_ids: Tensor, frames: Tensor, num_future: int) -> MotionFrame:
         """Reference at ``frames + 2**k - 1`` for ``k < num_future``: every field ``[N, K, ...]``."""
