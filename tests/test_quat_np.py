@@ -53,6 +53,8 @@ def test_slerp_and_continuity_match_torch(rng):
     track = unit(rng, 40, 3) * rng.choice([-1.0, 1.0], size=(40, 3, 1))
     np.testing.assert_array_equal(Q.quat_make_continuous(track, axis=0),
                                   R.quat_make_continuous(t(track), dim=0).numpy())  # fmt: skip
+    one = track[:1]  # a single frame is continuous as it is (a stream's first frame)
+    np.testing.assert_array_equal(Q.quat_make_continuous(one, axis=0), one)
 
 
 def test_known_values():

@@ -18,8 +18,9 @@ from pgmt.runconfig import RunConfig, parse_saved
 log = logging.getLogger("pgmt.run")
 
 
-def build_env(cfg: RunConfig, stage: str, motions, seed: int):
-    """The tracking env of ``stage`` with its simulator, terrain, sampler and curricula."""
+def build_env(cfg: RunConfig, stage: str, motions, seed: int, reference=None):
+    """The tracking env of ``stage`` with its simulator, terrain, sampler and curricula;
+    ``reference``: a `pgmt.envs.reference.ReferenceSource` in place of ``motions``' clips."""
     from pgmt.envs.tracking_env import TrackingEnv
     from pgmt.motion import AdaptiveSampler
     from pgmt.sim import build_scene, make_sim_from_config
@@ -43,7 +44,7 @@ def build_env(cfg: RunConfig, stage: str, motions, seed: int):
         curriculum = TerrainCurriculum(terrain, cfg.curriculum, cfg.num_envs, cfg.device, seed)
         elevation = ElevationMap(terrain, cfg.elevation, cfg.num_envs, cfg.device, seed)
     return TrackingEnv(env_cfg, motions, sim=sim, terrain=terrain, sampler=sampler,
-                       curriculum=curriculum, elevation=elevation)  # fmt: skip
+                       curriculum=curriculum, elevation=elevation, reference=reference)  # fmt: skip
 
 
 def protocol_env_config(

@@ -87,7 +87,8 @@ def run_dir_of(checkpoint: Path) -> Path:
     return parent.parent if parent.name == "checkpoints" else parent
 
 
-def _load_state(path: Path) -> dict:
+def load_training_state(path: Path) -> dict:
+    """A training checkpoint's contents, or a `PlayError` saying why it cannot be played."""
     from pgmt.rl.checkpoint import CorruptCheckpointError, UnsafeCheckpointError, load_checkpoint
 
     try:
@@ -176,7 +177,7 @@ def play(args: argparse.Namespace) -> list:
     if args.envs < 1:
         raise PlayError(f"--envs {args.envs}: run at least 1 env")
     path = Path(args.checkpoint.removeprefix("checkpoint="))
-    state = _load_state(path)
+    state = load_training_state(path)
     stage, iteration = state["stage"], state.get("iteration", "?")
     try:
         motions = load_motions(play_config(state, args.envs, 0.0, args.motion))

@@ -88,7 +88,8 @@ def quat_make_continuous(q: np.ndarray, axis: int = 0) -> np.ndarray:
     q = np.moveaxis(q, axis, 0)
     dots = (q[1:] * q[:-1]).sum(-1)
     flips = np.cumprod(np.where(dots < 0, -1.0, 1.0).astype(q.dtype), axis=0)
-    signs = np.concatenate((np.ones_like(flips[:1]), flips), axis=0)[..., None]
+    first = np.ones((1, *q.shape[1:-1]), dtype=flips.dtype)  # (also for a single frame)
+    signs = np.concatenate((first, flips), axis=0)[..., None]
     return np.moveaxis(q * signs, 0, axis)
 
 
