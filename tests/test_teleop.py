@@ -178,10 +178,11 @@ def _from_file(state, path: Path, steps: int):
     return track(env, load_eval_policy(state, env), steps)
 
 
-def _over_socket(state, path: Path, pace: bool, latency_s: float, **send):
-    from pgmt.teleop.session import run_teleop
+def _over_socket(state, path: Path, pace: bool, latency_s: float, session=None, **send):
+    from pgmt.teleop.session import TeleopSession
 
     rows, rate = clip_rows(str(path))
+    session = session or TeleopSession(state)
     with FrameReceiver() as rx:
         s = socket.create_connection(rx.address)
 
@@ -194,7 +195,7 @@ def _over_socket(state, path: Path, pace: bool, latency_s: float, **send):
         if not pace:  # the whole clip is in before the first step
             th.join()
             assert rx.closed.wait(5)
-        report = run_teleop(state, rx, latency_s=latency_s, pace=pace)
+        report = session.run(rx, latency_s=latency_s, pace=pace)
         th.join()
     return report
 
@@ -202,7 +203,12 @@ def _over_socket(state, path: Path, pace: bool, latency_s: float, **send):
 def test_a_replayed_stream_tracks_as_the_file(state, walk_csv):
     """The clip over the socket with 0.3 s of look-ahead (all five future frames): the same
     tracking errors as the clip from its file, to 1e-4."""
-    report = _over_socket(state, walk_csv, pace=False, latency_s=0.3)
+    from pgmt.teleop.session import TeleopSession
+
+    session = TeleopSession(state)
+    report = _over_socket(state, walk_csv, pace=False, latency_s=0.3, session=session)
+    again = _over_socket(state, walk_csv, pace=False, latency_s=0.3, session=session)
+    assert again.tracking == report.tracking  # a session's next stream starts afresh
     assert report.ended.startswith("the stream ended") and not report.tracking.fell
     assert report.held_steps == 0 and report.malformed_lines == 0
     assert report.frames == 166 and report.tracking.steps == 165

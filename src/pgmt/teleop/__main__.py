@@ -32,19 +32,20 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from pgmt.play import PlayError, load_training_state
     from pgmt.teleop.receiver import FrameReceiver
-    from pgmt.teleop.session import TeleopError, run_teleop
+    from pgmt.teleop.session import TeleopError, TeleopSession
 
     if args.latency < 0 or args.duration <= 0:
         print("pgmt.teleop: --latency must be >= 0 and --duration > 0", file=sys.stderr)
         return 2
     try:
         state = load_training_state(Path(args.checkpoint.removeprefix("checkpoint=")))
+        session = TeleopSession(state, args.seed)  # before listening: no frame waits on it
         with FrameReceiver(*args.listen) as receiver:
             host, port = receiver.address
             print(f"listening on {host}:{port}; send with 'python -m pgmt.teleop.send CLIP "
                   f"--to {host}:{port}'", flush=True)  # fmt: skip
-            report = run_teleop(state, receiver, args.latency, args.duration, args.seed,
-                                args.connect_timeout, args.idle_timeout)  # fmt: skip
+            report = session.run(receiver, args.latency, args.duration, args.connect_timeout,
+                                 args.idle_timeout)  # fmt: skip
     except (PlayError, TeleopError, OSError) as err:
         print(f"pgmt.teleop: {err}", file=sys.stderr)
         return 2

@@ -151,86 +151,106 @@ class TeleopReport:
         return "\n".join(lines)
 
 
-def teleop_env(state: dict, frames, fps: float, stream: StreamSource, seed: int):
+def teleop_env(state: dict, fps: float, stream: StreamSource, seed: int) -> tuple:
     """The matched evaluation's env for a checkpoint ``state`` with ``stream`` as its reference
-    (flat ground: stage 1 its training floor, stage 2 a flat tile), its episode fixed on the
-    stream from frame 0; ``frames``: the stream's first frames (the env's clip bookkeeping)."""
+    (flat ground: stage 1 its training floor, stage 2 a flat tile), and the tile's spec fields
+    (``set_episode_specs`` keywords; none in stage 1). Its motion library is one frame of the
+    default pose: the episode's bookkeeping only (every reference read, the first state
+    included, is the stream's)."""
+    import numpy as np
+
     from pgmt.build import build_env
     from pgmt.motion.library import MotionLibrary
     from pgmt.play import play_config
     from pgmt.render.tiles import pick_tile
 
+    standing = FrameProcessor(fps)
+    height = standing.info.default_root_height
+    standing.add(np.array([[0.0, 0.0, height]]), np.array([[1.0, 0.0, 0.0, 0.0]]),
+                 robot.DEFAULT_JOINT_POS[None].astype(np.float64))  # fmt: skip
+    motions = MotionLibrary([stream_clip(standing.take(final=True), fps)])
     cfg = play_config(state, num_envs=1, horizon_s=24 * 3600.0)
-    motions = MotionLibrary([stream_clip(frames, fps)])
     stage = state["stage"]
     env = build_env(cfg, stage, motions, seed, reference=stream)
-    one = torch.zeros(1, dtype=torch.long)
     tile = {}
     if stage == "inject":
         level, col = pick_tile(env.terrain, "flat", 0, seed=seed)
-        tile = dict(terrain_levels=one + level, terrain_cols=one + col)
-    env.set_episode_specs(one, one * 0, one * 0, one + seed, **tile)
-    return env
+        tile = dict(terrain_levels=torch.tensor([level]), terrain_cols=torch.tensor([col]))
+    return env, tile
 
 
-def run_teleop(
-    state: dict,
-    receiver: FrameReceiver,
-    latency_s: float = 0.1,
-    max_seconds: float = 600.0,
-    seed: int = 0,
-    connect_timeout_s: float = 30.0,
-    idle_timeout_s: float = 2.0,
-    pace: bool = True,
-) -> TeleopReport:
-    """Drive checkpoint ``state``'s policy from ``receiver``'s stream until it ends, the robot
-    falls, no frame comes for ``idle_timeout_s`` or ``max_seconds`` pass. ``pace=False`` steps
-    as fast as it can (the stream's frames must then be there in time: a replay at full speed)."""
-    from pgmt.build import load_eval_policy
-    from pgmt.robot import load_g1_model
-    from pgmt.runconfig import parse_saved
+class TeleopSession:
+    """A checkpoint's policy and env, built once, ready for streams (one `run` each).
 
-    trained = parse_saved(state["config"])
-    dt = float(load_g1_model().opt.timestep) * trained.env.decimation
-    fps = 1.0 / dt
-    if abs(fps - trained.motion.fps) > 1e-6:
-        raise TeleopError(
-            f"the checkpoint's control rate is {fps:g} Hz and its motion rate "
-            f"{trained.motion.fps:g} Hz; a stream needs one frame a control step"
-        )
-    stream = StreamSource(trained.env.num_future, robot.NUM_BODIES, robot.NUM_JOINTS)
-    feed = StreamFeed(receiver, stream, fps)
-    ahead = round(latency_s * fps)
-    feed.wait_for(1 + ahead, connect_timeout_s)
-    start = time.monotonic()  # step k is due k·dt after this (the build below is caught up)
-    first = stream.read_frame(torch.zeros(1, dtype=torch.long), torch.arange(stream.count))
-    env = teleop_env(state, first, fps, stream, seed)
-    policy = load_eval_policy(state, env)
-    counts = {"held": 0, "ahead": 0}
-    ended = [f"--duration {max_seconds:g} s reached"]
+    Build it before the sender starts: frames that arrive while it builds would all count as
+    look-ahead of the first steps."""
 
-    def before_step(k: int) -> bool:
-        if pace:
-            time.sleep(max(0.0, start + k * dt - time.monotonic()))
-        feed.pull()
-        due = k + 1  # the frame the env reads after this step
-        if stream.closed and due > stream.newest:
-            ended[0] = f"the stream ended ({receiver.end_reason})"
-            return False
-        if time.monotonic() - feed.last_frame_time > idle_timeout_s:
-            ended[0] = f"no frame for {idle_timeout_s:g} s"
-            return False
-        counts["held"] += int(stream.newest < due)
-        counts["ahead"] += min(max(stream.newest - due, 0), int(stream.offsets[-1]))
-        return True
+    def __init__(self, state: dict, seed: int = 0) -> None:
+        from pgmt.build import load_eval_policy
+        from pgmt.robot import load_g1_model
+        from pgmt.runconfig import parse_saved
 
-    record = track(env, policy, round(max_seconds / dt), before_step)
-    if record.fell:
-        ended[0] = "the robot fell"
-    return TeleopReport(
-        tracking=record, ended=ended[0], frames=stream.count, held_steps=counts["held"],
-        lookahead_mean_s=counts["ahead"] / max(record.steps, 1) * dt,
-        late_rows=feed.buffer.late, repeated_rows=feed.buffer.repeated,
-        malformed_lines=receiver.malformed, last_error=receiver.last_error,
-    )  # fmt: skip
+        trained = parse_saved(state["config"])
+        self.dt = float(load_g1_model().opt.timestep) * trained.env.decimation
+        self.fps = 1.0 / self.dt
+        if abs(self.fps - trained.motion.fps) > 1e-6:
+            raise TeleopError(
+                f"the checkpoint's control rate is {self.fps:g} Hz and its motion rate "
+                f"{trained.motion.fps:g} Hz; a stream needs one frame a control step"
+            )
+        self.seed = seed
+        self.stream = StreamSource(trained.env.num_future, robot.NUM_BODIES, robot.NUM_JOINTS)
+        self.env, self._tile = teleop_env(state, self.fps, self.stream, seed)
+        self.policy = load_eval_policy(state, self.env)
 
+    def run(
+        self,
+        receiver: FrameReceiver,
+        latency_s: float = 0.1,
+        max_seconds: float = 600.0,
+        connect_timeout_s: float = 30.0,
+        idle_timeout_s: float = 2.0,
+        pace: bool = True,
+    ) -> TeleopReport:
+        """Track ``receiver``'s stream until it ends, the robot falls, no frame comes for
+        ``idle_timeout_s`` or ``max_seconds`` pass. ``pace=False`` steps as fast as it can (the
+        frames must then be there in time: a replay sent in full before the run)."""
+        stream, dt = self.stream, self.dt
+        stream.clear()
+        one = torch.zeros(1, dtype=torch.long)  # env 0: the stream from frame 0
+        self.env.set_episode_specs(one, one, one, one + self.seed, **self._tile)
+        feed = StreamFeed(receiver, stream, self.fps)
+        feed.wait_for(1 + round(latency_s * self.fps), connect_timeout_s)
+        start = time.monotonic()  # step k is due k·dt after the latency's frames are in
+        counts = {"held": 0, "ahead": 0}
+        ended = [f"--duration {max_seconds:g} s reached"]
+
+        def before_step(k: int) -> bool:
+            if pace:
+                time.sleep(max(0.0, start + k * dt - time.monotonic()))
+            feed.pull()
+            due = k + 1  # the frame the env reads after this step
+            if stream.closed and due > stream.newest:
+                ended[0] = f"the stream ended ({receiver.end_reason})"
+                return False
+            if time.monotonic() - feed.last_frame_time > idle_timeout_s:
+                ended[0] = f"no frame for {idle_timeout_s:g} s"
+                return False
+            counts["held"] += int(stream.newest < due)
+            counts["ahead"] += min(max(stream.newest - due, 0), int(stream.offsets[-1]))
+            return True
+
+        record = track(self.env, self.policy, round(max_seconds / dt), before_step)
+        if record.fell:
+            ended[0] = "the robot fell"
+        return TeleopReport(
+            tracking=record, ended=ended[0], frames=stream.count, held_steps=counts["held"],
+            lookahead_mean_s=counts["ahead"] / max(record.steps, 1) * dt,
+            late_rows=feed.buffer.late, repeated_rows=feed.buffer.repeated,
+            malformed_lines=receiver.malformed, last_error=receiver.last_error,
+        )  # fmt: skip
+
+
+def run_teleop(state: dict, receiver: FrameReceiver, seed: int = 0, **run) -> TeleopReport:
+    """`TeleopSession` ``(state, seed).run(receiver, **run)``."""
+    return TeleopSession(state, seed).run(receiver, **run)
