@@ -44,6 +44,7 @@ def synthetic_metrics(
         contact_fn=rng.integers(0, 20, num).astype(np.int64),
         nonflat_share=rng.uniform(0, 1, num),
         ref_nonflat_share=rng.uniform(0, 1, num),
+        recovery_s=np.full(num, np.nan),
     )
 
 

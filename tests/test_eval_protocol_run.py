@@ -35,10 +35,13 @@ def trained(tmp_path_factory) -> dict[str, Path]:
     return out
 
 
-def _evaluate(checkpoint: Path, out_dir: Path, spy: list | None = None, batch: int = 3) -> dict:
+def _evaluate(
+    checkpoint: Path, out_dir: Path, spy: list | None = None, batch: int = 3, extra=()
+) -> dict:
     cfg = _compose([
         "train=smoke", "task=eval", f"checkpoint={checkpoint}", "eval.horizon_s=0.5",
         "eval.episodes_per_cell=2", f"eval.batch_size={batch}", f"cache_dir={out_dir}/cache",
+        *extra,
     ])  # fmt: skip
     if spy is not None:
         from pgmt.envs.tracking_env import TrackingEnv
@@ -89,6 +92,29 @@ def test_two_policies_get_identical_episodes_and_the_same_policy_identical_resul
         assert big["episodes"][key] == a1["episodes"][key], key
     for key in ("body_pos_err_m", "joint_rmse_rad"):
         assert big["episodes"][key] == pytest.approx(a1["episodes"][key], rel=1e-4), key
+
+
+def test_pushes_are_recorded_measured_and_a_zero_push_changes_nothing(trained, tmp_path, capsys):
+    """``eval.pushes``: an impulse of 0 gives the plain run's numbers bit for bit; a hard kick
+    on the pelvis raises the errors; the result names its push and every episode's recovery,
+    and ``python -m pgmt.eval.recovery`` tabulates the sweep."""
+    from pgmt.eval.recovery import main as recovery_table
+
+    plain = _evaluate(trained["seed0"], tmp_path / "plain")
+    zero = _evaluate(trained["seed0"], tmp_path / "zero", extra=["eval.pushes=[pelvis:0@0.1]"])
+    kick = _evaluate(trained["seed0"], tmp_path / "kick", extra=["eval.pushes=[pelvis:40@0.1]"])
+    for key in ("completed", "length_steps", "body_pos_err_m", "joint_rmse_rad"):
+        assert zero["episodes"][key] == plain["episodes"][key], key
+    assert "pushes" not in plain["protocol"] and "recovery_s" not in plain["episodes"]
+    assert kick["protocol"]["pushes"] == [{"body": "pelvis", "impulse_ns": 40.0, "at_s": 0.1,
+                                           "direction_deg": 0.0, "duration_s": 0.1}]  # fmt: skip
+    assert len(kick["episodes"]["recovery_s"]) == 8
+    assert zero["episodes"]["recovery_s"] == [0.1] * 8  # back at once (the push's end)
+    pos = lambda r: sum(r["episodes"]["body_pos_err_m"])  # noqa: E731
+    assert pos(kick) > pos(plain) * 1.2
+    assert recovery_table([str(tmp_path / d / "eval_result.json") for d in ("zero", "kick")]) == 0
+    table = capsys.readouterr().out
+    assert "| pelvis 0 N s @ 0.1 s | 8/8" in table and "pelvis 40 N s @ 0.1 s" in table
 
 
 def test_a_row_ends_with_evaluation_and_appears_in_the_rebuilt_table(tmp_path):

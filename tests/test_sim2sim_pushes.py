@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from pgmt import robot
-from pgmt.sim2sim.pushes import Push, PushSchedule, recovery_s
+from pgmt.pushes import Push, recovery_s
+from pgmt.sim2sim.pushes import PushSchedule
 from pgmt.sim2sim.world import World, build_model, load_spec
 
 pytest.importorskip("onnxruntime")

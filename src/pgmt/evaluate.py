@@ -71,6 +71,8 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
         eval_cfg = dataclasses.replace(eval_cfg, elevation=cfg.elevation.uncorrupted())
     eval_cfg = with_num_envs(eval_cfg, min(ev.batch_size, num_episodes))
     env = build_env(eval_cfg, "inject", motions, seed=ev.protocol_seed)
+    pushes = ev.push_specs()
+    env.set_disturbances(pushes)
     policy = load_eval_policy(state, env)
     coverage = []
     if policy.normalizer is not None:
@@ -107,13 +109,14 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
         )
     log.info("evaluating %s on %d matched episodes of %g s", checkpoint, len(specs), ev.horizon_s)
     metrics = run_protocol(env, policy, specs, start_frames, tile_cols, horizon_steps,
-                           ev.contact_force_threshold_n)  # fmt: skip
+                           ev.contact_force_threshold_n, pushes=pushes)  # fmt: skip
     result = build_result(
         row=cfg.row or trained.row or "adhoc", checkpoint=str(checkpoint),
         config=to_mapping(trained),
         specs=specs, metrics=metrics, clip_names=motions.clip_names,
         protocol_seed=ev.protocol_seed, episodes_per_cell=ev.episodes_per_cell,
         horizon_s=ev.horizon_s, horizon_steps=horizon_steps, start_frames=start_frames,
+        pushes=pushes,
     )  # fmt: skip
     result["protocol"]["held_frames"] = bool(ev.held_frames)
     result["protocol"]["randomization"] = bool(env_cfg.randomization.enabled)

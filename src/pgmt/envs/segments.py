@@ -98,6 +98,7 @@ class SegmentedStepMixin:
         targets, push, dv = self._compiled_part("pre")(io["action"])
         if push is not None:
             self._apply_push(push, dv)
+        self._disturb()
         io["targets"].copy_(targets)
 
     def _segment_post(self) -> None:

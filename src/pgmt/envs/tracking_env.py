@@ -230,6 +230,7 @@ class TrackingEnv(
         self._push_scale = rnd.push_scale(cfg.randomization, device)  # [3] m/s
         rz = cfg.randomization
         self._pushes = rz.enabled and rz.push_vel_xy + rz.push_vel_z > 0
+        self.disturbances = None  # set_disturbances: evaluation's pushes and kicks
         self.prev_anchor_lin_vel = torch.zeros(n, 3, **f32)
         self.prev_ee_vel = torch.zeros(n, e, 3, **f32)
         self.prev_ref_ee_vel = torch.zeros(n, e, 3, **f32)
@@ -371,11 +372,27 @@ class TrackingEnv(
         return torch.where(finite.unsqueeze(-1), action, 0.0).clamp(-clip, clip)
 
     def _pre_physics(self, action: Tensor) -> Tensor:
-        """Actuator delay and pushes; returns the PD targets ``[N, 29]`` of this step."""
+        """Actuator delay, pushes and disturbances; returns this step's PD targets ``[N, 29]``."""
         targets = self._delayed_targets(action)
         if self._pushes:
             self._push(self.step_count + 1)
+        self._disturb()
         return targets
+
+    def set_disturbances(self, pushes) -> None:
+        """Apply ``pushes`` (`pgmt.pushes.Push`; empty: none) to every episode from now on."""
+        from pgmt.envs.disturbances import Disturbances
+
+        self.disturbances = (Disturbances(pushes, self.dt, self.cfg.num_envs, self.device)
+                             if pushes else None)  # fmt: skip
+        self.sim.set_body_force(torch.zeros(self.cfg.num_envs, robot.NUM_BODIES, 3,
+                                            device=self.device))  # fmt: skip
+
+    def _disturb(self) -> None:
+        if self.disturbances is not None:
+            self.sim.set_body_force(
+                self.disturbances.forces(self.step_count + 1, self.sim.qpos[:, 3:7])
+            )
 
     def _delayed_targets(self, action: Tensor) -> Tensor:
         """The PD targets ``[N, 29]`` of this step's delayed actions (pushes the action ring)."""

@@ -48,7 +48,14 @@ class EvalConfig:
     long enough). True: any clip and start frame, the last frame held to the horizon (how the
     short built-in clips can be evaluated; results say so in ``protocol.held_frames``)."""
 
+    pushes: list[str] = field(default_factory=list)
+    """Pushes and kicks in every episode, ``BODY:IMPULSE@TIME[:DIRECTION]`` (N s, s into the
+    episode, deg from the heading; `pgmt.pushes.Push`), e.g. ``[pelvis:30@2]``: a 0.1-s
+    horizontal force on the body. The result records them and each episode's recovery time
+    from the first (``python -m pgmt.eval.recovery`` tabulates a sweep)."""
+
     def __post_init__(self) -> None:
+        self.push_specs()  # refuses a malformed push before anything runs
         if self.episodes_per_cell < 1:
             raise ValueError(f"episodes_per_cell={self.episodes_per_cell} must be >= 1")
         if self.horizon_s <= 0:
@@ -58,6 +65,12 @@ class EvalConfig:
         if self.videos < 0 or self.video_s <= 0:
             raise ValueError(f"eval.videos={self.videos} must be >= 0 and eval.video_s="
                              f"{self.video_s} > 0")  # fmt: skip
+
+    def push_specs(self) -> list:
+        """`pushes` as `pgmt.pushes.Push` specs."""
+        from pgmt.pushes import Push
+
+        return [Push.parse(str(p)) for p in self.pushes]
 
     @property
     def num_episodes(self) -> int:

@@ -140,6 +140,7 @@ class EpisodeMetrics:
     contact_fn: np.ndarray  # [N] int64
     nonflat_share: np.ndarray  # [N] float64, active steps with a foot in contact on non-flat ground
     ref_nonflat_share: np.ndarray  # [N] float64, the placed reference's window (NaN: unknown)
+    recovery_s: np.ndarray  # [N] float64, from the first push (`pgmt.eval.recovery`; NaN: none)
 
 
 class EpisodeMetricsAccumulator:
@@ -222,11 +223,14 @@ class EpisodeMetricsAccumulator:
             self._nonflat += (on_nonflat.to(self.device) & a).to(torch.int64)
 
     def finish(
-        self, terminated_early: Tensor, ref_nonflat_share: Tensor | None = None
+        self,
+        terminated_early: Tensor,
+        ref_nonflat_share: Tensor | None = None,
+        recovery_s: np.ndarray | None = None,
     ) -> EpisodeMetrics:
         """Per-episode records; ``terminated_early [N]`` bool (a termination, not the horizon);
         ``ref_nonflat_share [N]``: the placed reference's share of its window on non-flat
-        ground (None: NaN).
+        ground (None: NaN); ``recovery_s [N]``: the time back from a push (None: NaN).
 
         Raises ``ValueError`` if an env had no active step (its episode was never run).
         """
@@ -254,6 +258,8 @@ class EpisodeMetricsAccumulator:
             nonflat_share=self._nonflat.cpu().numpy() / steps,
             ref_nonflat_share=np.full(self.num_envs, np.nan) if ref_nonflat_share is None
             else ref_nonflat_share.detach().cpu().numpy().astype(np.float64),
+            recovery_s=np.full(self.num_envs, np.nan) if recovery_s is None
+            else np.asarray(recovery_s, dtype=np.float64),
         )  # fmt: skip
 
 

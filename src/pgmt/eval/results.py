@@ -94,9 +94,13 @@ OPTIONAL_EPISODE_COLUMNS: dict[str, type] = {
     "nonflat_share": float,  # active steps with a foot in contact on non-flat ground
     "ref_nonflat_share": float,  # the placed reference's window on non-flat ground
     "start_frame": int,  # the clip frame the episode started on
+    "recovery_s": float,  # back from the first push (s; null: not back): results with pushes
 }
 """Columns older result files lack (the first two: before the evaluation placed references on
-the terrain; ``start_frame``: before it recorded where each episode started)."""
+the terrain; ``start_frame``: before it recorded where each episode started); ``recovery_s``
+only in results of ``eval.pushes``."""
+NULLABLE_EPISODE_COLUMNS = frozenset({"recovery_s"})
+"""columns whose episodes may hold null (no value: an episode that never recovered)"""
 PROTOCOL_KEYS = (
     "seed",
     "episodes_per_cell",
@@ -136,9 +140,12 @@ def build_result(
     horizon_s: float,
     horizon_steps: int,
     start_frames: np.ndarray | None = None,
+    pushes: Sequence = (),
 ) -> dict:
     """An ``evaluated`` result from the protocol's specs and the episodes' records (same order);
-    ``start_frames [E]``: each episode's first clip frame (a ``start_frame`` column)."""
+    ``start_frames [E]``: each episode's first clip frame (a ``start_frame`` column);
+    ``pushes``: the episodes' `pgmt.pushes.Push` es (``protocol.pushes`` and a ``recovery_s``
+    column)."""
     n = len(specs)
     if len(metrics.completed) != n:
         raise ValueError(
@@ -172,6 +179,9 @@ def build_result(
     }
     if start_frames is not None:
         episodes["start_frame"] = np.asarray(start_frames, dtype=np.int64).tolist()
+    if pushes:
+        episodes["recovery_s"] = [None if math.isnan(v) else v
+                                  for v in _round(metrics.recovery_s)]  # fmt: skip
     result = {
         "schema_version": SCHEMA_VERSION,
         "row": row,
@@ -193,6 +203,8 @@ def build_result(
         "training_cost": None,
         "training_curves": None,
     }
+    if pushes:
+        result["protocol"]["pushes"] = [p.as_dict() for p in pushes]
     validate_result(result)
     return result
 
@@ -321,6 +333,8 @@ def validate_result(result: Mapping, where: str = "result") -> None:
             raise ResultFileError(f"{where}.episodes.{col}: {len(values)} values, num_episodes={n}")
         ok = (int, float) if typ is float else typ
         for i, v in enumerate(values):
+            if v is None and col in NULLABLE_EPISODE_COLUMNS:
+                continue
             if not isinstance(v, ok) or (typ is not bool and isinstance(v, bool)):
                 raise ResultFileError(f"{where}.episodes.{col}[{i}] = {v!r} is not {typ.__name__}")
     steps = np.asarray(episodes["length_steps"])

@@ -15,6 +15,7 @@ shows the next episode.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -32,7 +33,9 @@ from pgmt.eval.metrics import (
     joint_sq_error_mean,
 )
 from pgmt.eval.protocol import EpisodeSpecs
+from pgmt.eval.recovery import PushRecovery
 from pgmt.eval.results import concat_episode_metrics
+from pgmt.pushes import Push
 
 
 def _batches(env, specs: EpisodeSpecs, start_frames: np.ndarray, tile_cols: np.ndarray):
@@ -79,11 +82,14 @@ def run_protocol(
     horizon_steps: int,
     contact_force_threshold_n: float,
     progress: bool = True,
+    pushes: Sequence[Push] = (),
 ) -> EpisodeMetrics:
     """Per-episode metrics of ``policy`` on ``specs`` (rows in spec order).
 
     ``start_frames [E]`` and ``tile_cols [E]`` are the specs resolved against the env's motion
     library and terrain; ``policy`` maps an observation tensordict to one with ``"action"``.
+    ``pushes``: the env's disturbances (`TrackingEnv.set_disturbances`), the first one's
+    recovery time measured (`pgmt.eval.recovery`).
     """
     num_episodes = len(specs)
     if len(start_frames) != num_episodes or len(tile_cols) != num_episodes:
@@ -91,7 +97,8 @@ def run_protocol(
     parts = []
     bar = tqdm(total=num_episodes, desc="eval episodes", disable=not progress, unit="ep")
     for rows in _batches(env, specs, start_frames, tile_cols):
-        metrics = _run_batch(env, policy, horizon_steps, contact_force_threshold_n)
+        metrics = _run_batch(env, policy, horizon_steps, contact_force_threshold_n,
+                             pushes[0] if pushes else None)  # fmt: skip
         parts.append(_take(metrics, len(rows)))
         bar.update(len(rows))
     bar.close()
@@ -99,10 +106,13 @@ def run_protocol(
 
 
 @torch.no_grad()
-def _run_batch(env, policy, horizon_steps: int, contact_threshold_n: float) -> EpisodeMetrics:
+def _run_batch(
+    env, policy, horizon_steps: int, contact_threshold_n: float, push: Push | None = None
+) -> EpisodeMetrics:
     n = env.cfg.num_envs
     device = env.device
     acc = EpisodeMetricsAccumulator(n, horizon_steps, device)
+    recovery = PushRecovery(push, env.dt, n, device) if push is not None else None
     alive = torch.ones(n, dtype=torch.bool, device=device)
     terminated_early = torch.zeros(n, dtype=torch.bool, device=device)
     td: TensorDictBase = env.reset()
@@ -124,11 +134,14 @@ def _run_batch(env, policy, horizon_steps: int, contact_threshold_n: float) -> E
                 feet_xy = ro["body_pos_w"][:, feet, :2]
                 on_nonflat = nonflat(env.ground, feet_xy, env.cfg.placement, patch)
                 on_nonflat = (on_nonflat & contact).any(-1)
+            pos_err = body_pos_error_m(
+                ro["body_pos_w"], ro["body_quat_w"], ro["ref_body_pos_w"], ro["ref_body_quat_w"]
+            )
+            if recovery is not None:
+                recovery.update(step + 1, alive & ~done, pos_err)
             acc.update(
                 active=alive & ~done,
-                body_pos_err_m=body_pos_error_m(
-                    ro["body_pos_w"], ro["body_quat_w"], ro["ref_body_pos_w"], ro["ref_body_quat_w"]
-                ),
+                body_pos_err_m=pos_err,
                 body_ori_err_rad=body_ori_error_rad(ro["body_quat_w"], ro["ref_body_quat_w"]),
                 joint_sq_err_mean=joint_sq_error_mean(ro["joint_pos"], ro["ref_joint_pos"]),
                 contact_pred=contact,
@@ -137,7 +150,8 @@ def _run_batch(env, policy, horizon_steps: int, contact_threshold_n: float) -> E
             )
             terminated_early |= alive & done & terminated
             alive &= ~done  # a clip-end truncation ends the episode short of the horizon
-    return acc.finish(terminated_early, ref_nonflat_share=ref_share)
+    return acc.finish(terminated_early, ref_nonflat_share=ref_share,
+                      recovery_s=recovery.finish() if recovery is not None else None)  # fmt: skip
 
 
 def _take(metrics: EpisodeMetrics, count: int) -> EpisodeMetrics:

@@ -257,6 +257,11 @@ class BatchedSim(ABC):
         ``xpos``, ``xquat``, ``cvel``, ``subtree_com``, ``sensordata``."""
 
     @abstractmethod
+    def _applied_wrench(self) -> Tensor:
+        """The live ``xfrc_applied [N, nbody, 6]`` (force, torque at each body's centre of mass,
+        world frame); it acts in every substep until rewritten, and a reset clears it."""
+
+    @abstractmethod
     def _model_field(self, name: str) -> Tensor:
         """Writable per-world model field ``[N, ...]``, one of `BATCHED_MODEL_FIELDS`."""
 
@@ -410,6 +415,13 @@ class BatchedSim(ABC):
         ids = mask.nonzero().squeeze(-1)
         if ids.numel():
             self._set_qvel(ids, qvel[ids])
+
+    def set_body_force(self, force_w: Tensor) -> None:
+        """Hold a force ``force_w [N, B, 3]`` (N, world frame) at each robot body's centre of
+        mass of every world, from the next `step` until set again (a reset clears a world's)."""
+        force_w = self._check_float("force_w", force_w, (self.num_worlds, self.num_bodies, 3))
+        wrench = self._applied_wrench()
+        wrench[:, self._body_sel, :3] = force_w.to(wrench.dtype)
 
     # ------------------------------------------------------------------ randomisation
     def set_friction(self, env_ids: Tensor, friction: Tensor) -> None:

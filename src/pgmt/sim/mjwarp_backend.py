@@ -107,6 +107,7 @@ class MjwarpSim(BatchedSim):
             "sensordata": view(d.sensordata),  # [N, nsensordata]
         }
         self._ctrl = view(d.ctrl)  # [N, nu]
+        self._xfrc = view(d.xfrc_applied)  # [N, nbody, 6]
         self._state_to_clear = [
             view(a)
             for a in (d.qacc_warmstart, d.act, d.qfrc_applied, d.xfrc_applied, d.time)
@@ -216,6 +217,9 @@ class MjwarpSim(BatchedSim):
 
     def _raw(self, name: str) -> Tensor:
         return self._views[name]
+
+    def _applied_wrench(self) -> Tensor:
+        return self._xfrc
 
     def _model_field(self, name: str) -> Tensor:
         return self._fields[name]

@@ -42,6 +42,7 @@ class MujocoSim(BatchedSim):
         self._qpos = self._batch.bind("qpos")  # [N, nq] float64, live state
         self._qvel = self._batch.bind("qvel")  # [N, nv]
         self._ctrl = self._batch.bind("ctrl")  # [N, nu]
+        self._xfrc = torch.from_numpy(self._batch.bind("xfrc_applied"))  # [N, nbody, 6] live
         self._outputs = {name: self._batch.bind(name) for name in _RAW_FIELDS[2:]}
         # live [N, ...] float64 views, expanded up front (a lazy expand would be a host call
         # inside the env's compiled episode start)
@@ -76,6 +77,9 @@ class MujocoSim(BatchedSim):
             return torch.from_numpy(self._qvel)
         # outputs are read-only arrays refreshed by the batch; a copy makes them torch-safe
         return torch.from_numpy(np.array(self._outputs[name]))
+
+    def _applied_wrench(self) -> Tensor:
+        return self._xfrc
 
     def _model_field(self, name: str) -> Tensor:
         return self._fields[name]

@@ -32,7 +32,7 @@ def body_arg(text: str) -> str:
 
 def push_arg(text: str):
     """``BODY:IMPULSE@TIME[:DIRECTION]`` (`pgmt.sim2sim.pushes.Push.parse`)."""
-    from pgmt.sim2sim.pushes import Push
+    from pgmt.pushes import Push
 
     try:
         return Push.parse(text)

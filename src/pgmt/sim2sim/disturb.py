@@ -50,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def sweep(args: argparse.Namespace) -> dict:
-    from pgmt.sim2sim.pushes import Push
+    from pgmt.pushes import Push
     from pgmt.sim2sim.run import episode, prepare
 
     setup = prepare(argparse.Namespace(**vars(args), terrain=None, seed=0, physics_hz=None,

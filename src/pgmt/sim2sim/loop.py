@@ -21,8 +21,9 @@ import numpy as np
 
 from pgmt import quat_np as Q
 from pgmt import robot
+from pgmt.pushes import Push, recovery_s
 from pgmt.sim2sim.policy import DeploymentSpec, OnnxPolicy
-from pgmt.sim2sim.pushes import Push, PushSchedule, recovery_s
+from pgmt.sim2sim.pushes import PushSchedule
 from pgmt.sim2sim.reference import ReferenceStep, ReferenceTrack, planar_rotate
 from pgmt.sim2sim.world import World
 
