@@ -178,7 +178,8 @@ def _from_file(state, path: Path, steps: int):
     return track(env, load_eval_policy(state, env), steps)
 
 
-def _over_socket(state, path: Path, pace: bool, latency_s: float, session=None, **send):
+def _over_socket(state, path: Path, pace: bool, latency_s: float, session=None, run=None,
+                 **send):
     from pgmt.teleop.session import TeleopSession
 
     rows, rate = clip_rows(str(path))
@@ -195,7 +196,7 @@ def _over_socket(state, path: Path, pace: bool, latency_s: float, session=None, 
         if not pace:  # the whole clip is in before the first step
             th.join()
             assert rx.closed.wait(5)
-        report = session.run(rx, latency_s=latency_s, pace=pace)
+        report = session.run(rx, latency_s=latency_s, pace=pace, **(run or {}))
         th.join()
     return report
 
@@ -207,8 +208,11 @@ def test_a_replayed_stream_tracks_as_the_file(state, walk_csv):
 
     session = TeleopSession(state)
     report = _over_socket(state, walk_csv, pace=False, latency_s=0.3, session=session)
-    again = _over_socket(state, walk_csv, pace=False, latency_s=0.3, session=session)
-    assert again.tracking == report.tracking  # a session's next stream starts afresh
+    # the session's next stream starts afresh; frames in hand are no wait, however long the
+    # steps take (the idle time-out counts only while a step waits on its frame)
+    again = _over_socket(state, walk_csv, pace=False, latency_s=0.3, session=session,
+                         run={"idle_timeout_s": 0.01})  # fmt: skip
+    assert again.tracking == report.tracking
     assert report.ended.startswith("the stream ended") and not report.tracking.fell
     assert report.held_steps == 0 and report.malformed_lines == 0
     assert report.frames == 166 and report.tracking.steps == 165

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -63,8 +64,10 @@ def sweep_rows(results: list[dict]) -> list[dict]:
         survived = int(sum(not t for t in ep["terminated_early"]))
         rec = [v for v in ep.get("recovery_s", []) if v is not None]
         lo, hi = wilson_interval(survived, n)
+        ckpt = Path(r["checkpoint"])
+        run = ckpt.parent.parent.name if ckpt.parent.name == "checkpoints" else ckpt.parent.name
         rows.append({
-            "row": r["row"], "checkpoint": r["checkpoint"],
+            "row": r["row"], "policy": f"{run} {ckpt.stem}",
             "push": ", ".join(f"{p['body']} {p['impulse_ns']:g} N s @ {p['at_s']:g} s"
                               + (f" {p['direction_deg']:g}°" if p["direction_deg"] else "")
                               for p in pushes) or "none",
@@ -86,12 +89,12 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ResultFileError) as err:
         print(f"pgmt.eval.recovery: {err}", file=sys.stderr)
         return 2
-    print("| row | push | survived | recovered | median recovery |")
+    print("| policy (row) | push | survived | recovered | median recovery |")
     print("|---|---|---|---|---|")
     for row in sweep_rows(results):
         lo, hi = row["survived_ci95"]
         med = row["recovery_median_s"]
-        print(f"| {row['row']} | {row['push']} | {row['survived']}/{row['episodes']} "
+        print(f"| {row['policy']} ({row['row']}) | {row['push']} | {row['survived']}/{row['episodes']} "
               f"({100 * lo:.0f}–{100 * hi:.0f}%) | {row['recovered']} | "
               f"{'–' if med is None else f'{med:.2f} s'} |")  # fmt: skip
     return 0

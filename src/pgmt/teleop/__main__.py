@@ -24,7 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect-timeout", type=float, default=60.0,
                    help="seconds to wait for the sender's first frames")  # fmt: skip
     p.add_argument("--idle-timeout", type=float, default=2.0,
-                   help="end the run after this many seconds without a frame")  # fmt: skip
+                   help="end the run after waiting this long (s) on a frame that does not come")  # fmt: skip
     return p
 
 

@@ -212,8 +212,8 @@ class TeleopSession:
         idle_timeout_s: float = 2.0,
         pace: bool = True,
     ) -> TeleopReport:
-        """Track ``receiver``'s stream until it ends, the robot falls, no frame comes for
-        ``idle_timeout_s`` or ``max_seconds`` pass. ``pace=False`` steps as fast as it can (the
+        """Track ``receiver``'s stream until it ends, the robot falls, the run waits on a frame
+        that has not come for ``idle_timeout_s`` or ``max_seconds`` pass. ``pace=False`` steps as fast as it can (the
         frames must then be there in time: a replay sent in full before the run)."""
         stream, dt = self.stream, self.dt
         stream.clear()
@@ -233,10 +233,11 @@ class TeleopSession:
             if stream.closed and due > stream.newest:
                 ended[0] = f"the stream ended ({receiver.end_reason})"
                 return False
-            if time.monotonic() - feed.last_frame_time > idle_timeout_s:
+            starved = stream.newest < due  # this step's frame has not arrived: hold
+            if starved and time.monotonic() - feed.last_frame_time > idle_timeout_s:
                 ended[0] = f"no frame for {idle_timeout_s:g} s"
                 return False
-            counts["held"] += int(stream.newest < due)
+            counts["held"] += int(starved)
             counts["ahead"] += min(max(stream.newest - due, 0), int(stream.offsets[-1]))
             return True
 
