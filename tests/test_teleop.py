@@ -21,8 +21,8 @@ from pgmt.motion.formats import read_clip, write_lafan_csv
 from pgmt.motion.library import MotionLibrary
 from pgmt.motion.process import g1_info, process_clip, resample
 from pgmt.motion.testing import synthetic_raw_clip
+from pgmt.stream.frames import FrameProcessor
 from pgmt.teleop.buffer import JitterBuffer
-from pgmt.teleop.frames import FrameProcessor
 from pgmt.teleop.receiver import FrameReceiver
 from pgmt.teleop.send import clip_rows, replay
 from pgmt.teleop.wire import MAX_LINE_BYTES, FrameError, decode_frame, encode_frame
@@ -169,7 +169,7 @@ def state():
 def _from_file(state, path: Path, steps: int):
     from pgmt.build import build_env, load_eval_policy
     from pgmt.play import play_config
-    from pgmt.teleop.session import track
+    from pgmt.stream.run import track
 
     lib = MotionLibrary([process_clip(read_clip(path))])
     env = build_env(play_config(state, 1, 24 * 3600.0), "pretrain", lib, 0)

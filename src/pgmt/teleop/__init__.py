@@ -8,6 +8,6 @@ reference (`pgmt.envs.reference.StreamSource`). The parts, one job each:
 - `wire`: one frame = one text line, the LAFAN1-G1 CSV row behind a timestamp;
 - `receiver`: the socket, decoding lines into timestamped rows (malformed ones counted);
 - `buffer`: timestamped rows at any rate to rows at the control rate (interpolated);
-- `frames`: rows to processed reference frames, as a clip file is processed;
-- `session`: the paced control loop over the env and policy, and its report.
+- `session`: the paced control loop over the env and policy (`pgmt.stream`: rows to
+  processed frames, the env, the tracking loop), and its report.
 """

@@ -11,15 +11,15 @@ the newest frame and counts as held; the stream catches up when rows come again.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
 
 from pgmt import robot
 from pgmt.envs.reference import StreamSource
+from pgmt.stream.frames import FrameProcessor
+from pgmt.stream.run import TrackingRecord, stream_env, track
 from pgmt.teleop.buffer import JitterBuffer
-from pgmt.teleop.frames import FrameProcessor, stream_clip
 from pgmt.teleop.receiver import FrameReceiver
 
 
@@ -80,47 +80,6 @@ class StreamFeed:
 
 
 @dataclass
-class TrackingRecord:
-    """What one run of `track` measured (means over its steps)."""
-
-    steps: int
-    body_pos_error_m: float
-    """mean body position error, root-centric (`pgmt.eval.metrics.body_pos_error_m`)"""
-    joint_error_rad: float
-    """root mean square joint angle error"""
-    fell: bool
-
-
-def track(
-    env, policy, max_steps: int, before_step: Callable[[int], bool] | None = None
-) -> TrackingRecord:
-    """Run env 0's episode under the deterministic ``policy`` for up to ``max_steps`` steps;
-    ``before_step(k)`` runs before step ``k`` and may end the run (False)."""
-    from torchrl.envs.utils import ExplorationType, set_exploration_type
-
-    from pgmt.eval.metrics import body_pos_error_m, joint_sq_error_mean
-
-    td = env.reset()
-    pos_err = joint_sq = 0.0
-    steps, fell = 0, False
-    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
-        for k in range(max_steps):
-            if before_step is not None and not before_step(k):
-                break
-            stepped, td = env.step_and_maybe_reset(policy(td))
-            ro = env.eval_readout()
-            pos_err += float(body_pos_error_m(ro["body_pos_w"], ro["body_quat_w"],
-                                              ro["ref_body_pos_w"], ro["ref_body_quat_w"])[0])
-            joint_sq += float(joint_sq_error_mean(ro["joint_pos"], ro["ref_joint_pos"])[0])
-            steps += 1
-            if bool(stepped.get(("next", "terminated"))[0]):
-                fell = True
-                break
-    n = max(steps, 1)
-    return TrackingRecord(steps, pos_err / n, (joint_sq / n) ** 0.5, fell)
-
-
-@dataclass
 class TeleopReport:
     """A teleoperation run: how it tracked and what the stream went through."""
 
@@ -151,34 +110,6 @@ class TeleopReport:
         return "\n".join(lines)
 
 
-def teleop_env(state: dict, fps: float, stream: StreamSource, seed: int) -> tuple:
-    """The matched evaluation's env for a checkpoint ``state`` with ``stream`` as its reference
-    (flat ground: stage 1 its training floor, stage 2 a flat tile), and the tile's spec fields
-    (``set_episode_specs`` keywords; none in stage 1). Its motion library is one frame of the
-    default pose: the episode's bookkeeping only (every reference read, the first state
-    included, is the stream's)."""
-    import numpy as np
-
-    from pgmt.build import build_env
-    from pgmt.motion.library import MotionLibrary
-    from pgmt.play import play_config
-    from pgmt.render.tiles import pick_tile
-
-    standing = FrameProcessor(fps)
-    height = standing.info.default_root_height
-    standing.add(np.array([[0.0, 0.0, height]]), np.array([[1.0, 0.0, 0.0, 0.0]]),
-                 robot.DEFAULT_JOINT_POS[None].astype(np.float64))  # fmt: skip
-    motions = MotionLibrary([stream_clip(standing.take(final=True), fps)])
-    cfg = play_config(state, num_envs=1, horizon_s=24 * 3600.0)
-    stage = state["stage"]
-    env = build_env(cfg, stage, motions, seed, reference=stream)
-    tile = {}
-    if stage == "inject":
-        level, col = pick_tile(env.terrain, "flat", 0, seed=seed)
-        tile = dict(terrain_levels=torch.tensor([level]), terrain_cols=torch.tensor([col]))
-    return env, tile
-
-
 class TeleopSession:
     """A checkpoint's policy and env, built once, ready for streams (one `run` each).
 
@@ -200,7 +131,7 @@ class TeleopSession:
             )
         self.seed = seed
         self.stream = StreamSource(trained.env.num_future, robot.NUM_BODIES, robot.NUM_JOINTS)
-        self.env, self._tile = teleop_env(state, self.fps, self.stream, seed)
+        self.env, self._tile = stream_env(state, self.fps, self.stream, seed)
         self.policy = load_eval_policy(state, self.env)
 
     def run(
