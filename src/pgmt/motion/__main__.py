@@ -1,6 +1,7 @@
 """Command line: ``python -m pgmt.motion import PATH... --out DIR``,
-``python -m pgmt.motion show CLIP --out FILE.png`` and
-``python -m pgmt.motion replay CLIP --out FILE.mp4 [--terrain FAMILY:LEVEL]``.
+``python -m pgmt.motion show CLIP --out FILE.png``,
+``python -m pgmt.motion replay CLIP --out FILE.mp4 [--terrain FAMILY:LEVEL]`` and
+``python -m pgmt.motion match-db DATASET... --out FILE.npz [--from-tag locomotion]``.
 
 ``import`` converts every motion file of the given dataset specs (files, folders, globs, list
 files, ``builtin``) to the processed npz form, writes ``DIR/<source stem>.npz`` per clip and
@@ -15,7 +16,8 @@ any work (exit status 2). ``show`` plots a clip: a processed npz, any motion fil
 foot in contact; ``--terrain stairs:5`` places it on a tile of the default terrain as a stage-2
 episode places its reference (orange: a label the env drops there), ``--viewer`` shows it in
 MuJoCo's viewer instead. Rendering offscreen needs ``MUJOCO_GL=egl`` (or ``osmesa``) without a
-display.
+display. ``match-db`` builds the motion-matching database (`pgmt.motion.matching`) of the
+dataset's clips tagged ``--from-tag``, for ``python -m pgmt.joystick --db FILE.npz``.
 """
 
 from __future__ import annotations
@@ -277,6 +279,27 @@ def _replay_arguments(p: argparse.ArgumentParser) -> None:
     add_view_arguments(p, "show the clip in MuJoCo's viewer instead (needs a display)")
 
 
+def cmd_match_db(args: argparse.Namespace) -> int:
+    from pgmt.motion.library import load_dataset
+    from pgmt.motion.matching import MatchDatabase
+    from pgmt.motion.process import g1_info
+
+    cfg = replace(_config(args), dataset=list(args.paths))
+    try:
+        clips = [c for c in load_dataset(cfg) if c.tag == args.from_tag]
+        if not clips:
+            raise MotionFormatError(f"no clip of {args.paths} is tagged {args.from_tag!r} (give "
+                                    "--from-tag, or --tag to tag every clip)")  # fmt: skip
+        db = MatchDatabase.build(clips, g1_info().feet_ids)
+        out = db.save(args.out)
+    except (MotionFormatError, ValueError, OSError) as err:
+        print(f"match-db: {err}", file=sys.stderr)
+        return 2
+    print(f"{out}: {db.num_candidates} candidate frames of {len(db.clip_names)} clips "
+          f"({', '.join(db.clip_names[:6])}{', ...' if len(db.clip_names) > 6 else ''})")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m pgmt.motion", description=__doc__.split("\n\n")[0]
@@ -286,6 +309,7 @@ def main(argv: list[str] | None = None) -> int:
         ("import", "convert motion files to processed npz"),
         ("show", "plot one clip"),
         ("replay", "render one clip on the robot to a video, foot contacts coloured"),
+        ("match-db", "the motion-matching database of a dataset's locomotion clips"),
     ):
         p = sub.add_parser(name, help=helptext)
         if name == "import":
@@ -297,6 +321,11 @@ def main(argv: list[str] | None = None) -> int:
                 required=True,
                 help="output folder: DIR/<stem>.npz per clip; a repeated stem gets -2, -3, ...",
             )
+        elif name == "match-db":
+            p.add_argument("paths", nargs="+", help="dataset specs: 'builtin', files, folders")
+            p.add_argument("--out", required=True, help="the database file (.npz)")
+            p.add_argument("--from-tag", default="locomotion",
+                           help="use the clips of this behaviour tag (default locomotion)")  # fmt: skip
         elif name == "show":
             p.add_argument("clip", help="processed npz, motion file, or builtin:NAME")
             p.add_argument("--out", required=True, help="PNG file to write")
@@ -317,7 +346,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "replay" and args.out is None and not args.viewer:
         parser.error("replay needs --out FILE.mp4 (or .gif), or --viewer")
-    commands = {"import": cmd_import, "show": cmd_show, "replay": cmd_replay}
+    commands = {"import": cmd_import, "show": cmd_show, "replay": cmd_replay,
+                "match-db": cmd_match_db}  # fmt: skip
     return commands[args.command](args)
 
 

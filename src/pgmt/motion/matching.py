@@ -6,7 +6,8 @@ clip after it, a feature vector: the root's planar path and facing 0.2, 0.4 and 
 (in the frame's own heading frame), both feet's position and velocity and the root velocity
 (heading frame), each dimension divided by its standard deviation over the database.
 `MotionMatcher` plays one database frame per control step. Every ``search_every`` frames (or
-at a clip's end) it looks for the frame nearest to the query: the command's path and facing
+at a clip's end) it looks for the frame nearest to the query (and goes there if that beats
+playing on by ``switch_margin``): the command's path and facing
 (constant velocity and turn rate) with the pose features of the frame it is playing, so the
 next frame continues the pose. On a switch the joint angles and root height carry the jump as
 an offset that decays as a critically damped spring (inertialisation), so the pose never
@@ -139,13 +140,16 @@ class MatchDatabase:
         fields["clip_names"] = tuple(str(n) for n in fields["clip_names"])
         return cls(**fields)
 
-    def nearest(self, query: np.ndarray, weights: np.ndarray | None = None) -> int:
-        """The candidate (index into ``frame``) nearest to an unnormalised ``query [27]``."""
-        q = (query / self.scale).astype(np.float32)
-        d = self.features - q
+    def costs(self, query: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+        """Weighted squared distance ``[M]`` of every candidate to an unnormalised ``query``."""
+        d = self.features - (query / self.scale).astype(np.float32)
         if weights is not None:
             d = d * weights.astype(np.float32)
-        return int(np.einsum("md,md->m", d, d).argmin())
+        return np.einsum("md,md->m", d, d)
+
+    def nearest(self, query: np.ndarray, weights: np.ndarray | None = None) -> int:
+        """The candidate (index into ``frame``) nearest to an unnormalised ``query [27]``."""
+        return int(self.costs(query, weights).argmin())
 
 
 class MotionMatcher:
@@ -153,7 +157,7 @@ class MotionMatcher:
     control step from commands (``vx, vy`` m/s in the heading frame, ``yaw_rate`` rad/s)."""
 
     def __init__(self, db: MatchDatabase, search_every: int = 10, halflife_s: float = 0.1,
-                 path_weight: float = 1.0) -> None:  # fmt: skip
+                 path_weight: float = 3.0, switch_margin: float = 0.1) -> None:  # fmt: skip
         self.db = db
         self.search_every = search_every
         self.dt = 1.0 / db.fps
@@ -162,6 +166,8 @@ class MotionMatcher:
         self._weights[GROUPS["path"]] = path_weight
         self._weights[GROUPS["facing"]] = path_weight
         self._cand_of_frame = {int(g): i for i, g in enumerate(db.frame)}
+        self.switch_margin = switch_margin
+        """a switch must cost this much less than playing on (squared feature distance)"""
         self.switches = 0
         self.reset()
 
@@ -201,9 +207,14 @@ class MotionMatcher:
         self.since_search += 1
         if at_end or self.since_search >= self.search_every:
             self.since_search = 0
-            best = db.nearest(self._query(command), self._weights)
+            costs = db.costs(self._query(command), self._weights)
+            # somewhere it can play on from until the next search
+            room = db.clip_end - PATH_OFFSETS[-1] - db.frame >= self.search_every
+            best = int(np.where(room, costs, np.inf).argmin())
             g_best = int(db.frame[best])
-            if at_end or abs(g_best - nxt) > 2:  # a different place: switch, inertialised
+            on = self._cand_of_frame.get(nxt)
+            better = on is None or costs[best] < costs[on] - self.switch_margin
+            if at_end or (better and abs(g_best - nxt) > 2):  # elsewhere: switch, inertialised
                 v_now = (self._pose(self.frame) - self._pose(self.frame - 1)) / self.dt
                 v_new = (self._pose(g_best) - self._pose(g_best - 1)) / self.dt
                 self._offset += self._pose(self.frame) - self._pose(g_best - 1)
@@ -213,7 +224,8 @@ class MotionMatcher:
         prev = nxt - 1
         yaw_prev = float(rot.yaw_from_quat(db.root_quat_w[prev]))
         yaw_next = float(rot.yaw_from_quat(db.root_quat_w[nxt]))
-        step_h = _heading_frame(np.asarray(yaw_prev), db.root_pos_w[nxt, :2] - db.root_pos_w[prev, :2])
+        step_h = _heading_frame(np.asarray(yaw_prev),
+                                db.root_pos_w[nxt, :2] - db.root_pos_w[prev, :2])  # fmt: skip
         c, s = math.cos(self.heading), math.sin(self.heading)
         self.pos_xy = self.pos_xy + np.array([c * step_h[0] - s * step_h[1],
                                               s * step_h[0] + c * step_h[1]])  # fmt: skip
@@ -223,7 +235,8 @@ class MotionMatcher:
         lam, dt = self._decay, self.dt
         j = self._offset_vel + lam * self._offset
         e = math.exp(-lam * dt)
-        self._offset, self._offset_vel = (self._offset + j * dt) * e, (self._offset_vel - j * lam * dt) * e
+        self._offset = (self._offset + j * dt) * e
+        self._offset_vel = (self._offset_vel - j * lam * dt) * e
         pose = self._pose(nxt) + self._offset
         turn = rot.quat_from_yaw(np.asarray(self.heading - yaw_next))
         quat = rot.quat_normalize(rot.quat_mul(turn, db.root_quat_w[nxt]))

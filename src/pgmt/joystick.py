@@ -1,0 +1,241 @@
+"""Joystick locomotion: ``python -m pgmt.joystick CHECKPOINT --commands "T:VX,VY,WZ;..." |
+FILE.json [--duration S] [--seed N] [--db FILE.npz | --motion DATASET]``.
+
+Planar velocity and turn commands become a flat-ground reference by motion matching over the
+checkpoint's motion set's locomotion clips (`pgmt.motion.matching`), processed as a clip file
+is and tracked by the checkpoint's policy in the matched evaluation's env (`pgmt.stream`).
+Commands are piecewise constant from each time on: ``0:0.6,0,0;4:0.6,0,0.4`` walks forward at
+0.6 m/s, then turns left at 0.4 rad/s from 4 s; a JSON file holds the same as a list of
+``{"t": s, "vx": m/s, "vy": m/s, "yaw_rate": rad/s}``. The generator runs 16 frames ahead of
+the env (the policy reads 15 frames, 0.3 s, of future reference), so a command reaches the
+reference when it is issued and the robot's feet about 0.3 s later.
+
+It prints how the reference and the robot followed the commands (their pelvis's mean velocity
+in its heading frame and its turn rate over the last second, against the command, wherever
+one command has held that second) and how the robot tracked the reference
+(`pgmt.stream.run.TrackingRecord`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+SETTLE_S = 1.0
+"""seconds after a command change that the command-following error leaves out"""
+LEAD_FRAMES = 16
+"""frames the generator runs ahead of the env (the farthest future frame read, plus one)"""
+
+
+@dataclass(frozen=True)
+class CommandScript:
+    """Piecewise-constant commands: ``times_s [K]`` (increasing, from 0) and ``commands [K, 3]``
+    (vx, vy m/s in the heading frame; yaw rate rad/s)."""
+
+    times_s: tuple[float, ...]
+    commands: tuple[tuple[float, float, float], ...]
+
+    def at(self, t_s: float) -> tuple[float, float, float]:
+        k = max(i for i, t in enumerate(self.times_s) if t <= t_s + 1e-9)
+        return self.commands[k]
+
+    def settled(self, t_s: float) -> bool:
+        """Whether the command at ``t_s`` has held for `SETTLE_S`."""
+        k = max(i for i, t in enumerate(self.times_s) if t <= t_s + 1e-9)
+        return t_s - self.times_s[k] >= SETTLE_S
+
+    @classmethod
+    def parse(cls, text: str) -> CommandScript:
+        """``T:VX,VY,WZ;...`` or the path of a JSON list of ``{t, vx, vy, yaw_rate}``."""
+        items = []
+        try:
+            if text.strip().endswith(".json"):
+                for row in json.loads(Path(text).read_text()):
+                    items.append((float(row["t"]), (float(row.get("vx", 0.0)),
+                                                    float(row.get("vy", 0.0)),
+                                                    float(row.get("yaw_rate", 0.0)))))  # fmt: skip
+            else:
+                for part in filter(None, (p.strip() for p in text.split(";"))):
+                    t, _, values = part.partition(":")
+                    vx, vy, wz = (float(v) for v in values.split(","))
+                    items.append((float(t), (vx, vy, wz)))
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            raise ValueError(f"commands {text!r}: give 'T:VX,VY,WZ;...' (s: m/s, m/s, rad/s) or a "
+                             f"JSON list of {{t, vx, vy, yaw_rate}} ({err})") from None  # fmt: skip
+        times = [t for t, _ in items]
+        if not items or times[0] != 0.0 or any(b <= a for a, b in zip(times, times[1:])):
+            raise ValueError(f"commands {text!r}: the times must start at 0 and increase")
+        return cls(tuple(times), tuple(c for _, c in items))
+
+
+def locomotion_database(motions_cfg, tag: str = "locomotion"):
+    """The `MatchDatabase` of a motion set's clips tagged ``tag``."""
+    from pgmt.motion.library import load_dataset
+    from pgmt.motion.matching import MatchDatabase
+    from pgmt.motion.process import g1_info
+
+    chosen = [c for c in load_dataset(motions_cfg) if c.tag == tag]  # (tag rules applied)
+    if not chosen:
+        raise ValueError(f"the motion set {motions_cfg.dataset!r} has no clip tagged {tag!r}: "
+                         "motion matching needs locomotion clips")  # fmt: skip
+    return MatchDatabase.build(chosen, g1_info().feet_ids)
+
+
+class MatchedSource:
+    """Feeds a `StreamSource` with motion-matched frames, `LEAD_FRAMES` ahead of the env."""
+
+    def __init__(self, matcher, stream, script: CommandScript) -> None:
+        from pgmt.stream.frames import FrameProcessor
+
+        self.matcher, self.stream, self.script = matcher, stream, script
+        self.processor = FrameProcessor(matcher.db.fps)
+        self.generated = 0
+        self.dt = 1.0 / matcher.db.fps
+
+    def fill(self, upto: int) -> None:
+        """Generate until the stream holds frame ``upto``."""
+        while self.stream.newest < upto:
+            pos, quat, joints = self.matcher.step(self.script.at(self.generated * self.dt))
+            self.generated += 1
+            self.processor.add(pos[None], quat[None], joints[None])
+            frames = self.processor.take()
+            if frames is not None:
+                self.stream.append(frames)
+
+
+@dataclass
+class JoystickReport:
+    tracking: object  # pgmt.stream.run.TrackingRecord
+    reference_speed_err_mps: float
+    """mean over the steps where the command has held 1 s of |the reference pelvis's mean
+    heading-frame velocity over the last 1 s − the commanded (vx, vy)|"""
+    reference_turn_err_radps: float
+    """the same of its turn rate over the last 1 s"""
+    robot_speed_err_mps: float
+    """the same for the robot's pelvis"""
+    robot_turn_err_radps: float
+    switches: int
+
+    def summary(self) -> str:
+        t = self.tracking
+        return "\n".join([
+            f"{t.steps} steps{' (fell)' if t.fell else ''}; {self.switches} clip switches",
+            f"reference vs command: speed {self.reference_speed_err_mps:.3f} m/s, turn rate "
+            f"{self.reference_turn_err_radps:.3f} rad/s (mean error of 1-s means)",
+            f"robot vs command: speed {self.robot_speed_err_mps:.3f} m/s, turn rate "
+            f"{self.robot_turn_err_radps:.3f} rad/s",
+            f"tracking: body position error {t.body_pos_error_m:.4f} m, joint error "
+            f"{t.joint_error_rad:.4f} rad (RMS)",
+        ])  # fmt: skip
+
+
+def _planar_velocity(quat_w: torch.Tensor, vel_w: torch.Tensor) -> tuple[np.ndarray, float]:
+    """``(vx, vy)`` of ``vel_w [3]`` in the heading frame of ``quat_w [4]``, and that heading."""
+    from pgmt import quat_np as rot
+
+    yaw = float(rot.yaw_from_quat(quat_w.double().numpy()))
+    c, s = math.cos(yaw), math.sin(yaw)
+    v = vel_w.double().numpy()
+    return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]]), yaw
+
+
+def run_joystick(state: dict, db, script: CommandScript, duration_s: float, seed: int = 0):
+    """Drive checkpoint ``state``'s policy with motion-matched references of ``script``."""
+    from pgmt import robot
+    from pgmt.build import load_eval_policy
+    from pgmt.envs.reference import StreamSource
+    from pgmt.motion.matching import MotionMatcher
+    from pgmt.runconfig import parse_saved
+    from pgmt.stream.run import stream_env, track
+
+    trained = parse_saved(state["config"])
+    stream = StreamSource(trained.env.num_future, robot.NUM_BODIES, robot.NUM_JOINTS)
+    matcher = MotionMatcher(db)
+    matcher.reset(db.nearest(_start_query(db, script.at(0.0))))
+    source = MatchedSource(matcher, stream, script)
+    source.fill(LEAD_FRAMES)
+    env, tile = stream_env(state, db.fps, stream, seed)
+    one = torch.zeros(1, dtype=torch.long)
+    env.set_episode_specs(one, one, one, one + seed, **tile)
+    policy = load_eval_policy(state, env)
+    dt = env.dt
+    window = round(SETTLE_S / dt)  # errors of 1-s means: the gait's own sway averages out
+    errs = {"ref_v": [], "ref_w": [], "bot_v": [], "bot_w": []}
+    hist = {"ref": [], "bot": []}  # per step: heading-frame velocity [2], heading (unwrapped)
+
+    def before_step(k: int) -> bool:
+        source.fill(k + 1 + LEAD_FRAMES)
+        if k == 0:
+            return True
+        t = k * dt  # the step just taken: frame k of the reference, the robot after it
+        ref = stream.read_frame(one, torch.tensor([k]))
+        for who, quat, vel in (("ref", ref.body_quat_w[0, 0], ref.body_lin_vel_w[0, 0]),
+                               ("bot", env.sim.body_quat_w[0, 0], env.sim.body_lin_vel_w[0, 0])):  # fmt: skip
+            v, yaw = _planar_velocity(quat, vel)
+            h = hist[who]
+            if h:
+                yaw = h[-1][1] + math.remainder(yaw - h[-1][1], 2 * math.pi)
+            h.append((v, yaw))
+            if script.settled(t) and len(h) > window:  # one command over the whole window
+                cmd = script.at(t)
+                mean_v = np.mean([x[0] for x in h[-window:]], axis=0)
+                errs[f"{who}_v"].append(float(np.hypot(*(mean_v - cmd[:2]))))
+                errs[f"{who}_w"].append(abs((h[-1][1] - h[-1 - window][1]) / (window * dt)
+                                            - cmd[2]))  # fmt: skip
+        return True
+
+    record = track(env, policy, round(duration_s / dt), before_step)
+    mean = lambda xs: float(np.mean(xs)) if xs else float("nan")  # noqa: E731
+    return JoystickReport(record, mean(errs["ref_v"]), mean(errs["ref_w"]), mean(errs["bot_v"]),
+                          mean(errs["bot_w"]), matcher.switches)  # fmt: skip
+
+
+def _start_query(db, command) -> np.ndarray:
+    """A first query: the command's path, the pose of the database's first frame."""
+    from pgmt.motion.matching import command_path
+
+    q = db.features[0].astype(np.float64) * db.scale
+    q[:12] = command_path(*command, fps=db.fps)
+    return q
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m pgmt.joystick",
+                                description=__doc__.split("\n\n")[0])  # fmt: skip
+    p.add_argument("checkpoint", help="a training checkpoint ('checkpoint=PATH' works too)")
+    p.add_argument("--commands", required=True, help="'T:VX,VY,WZ;...' or FILE.json")
+    p.add_argument("--duration", type=float, default=None,
+                   help="seconds (default: 4 s past the last command change)")  # fmt: skip
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--db", default=None, help="a saved MatchDatabase (python -m pgmt.motion "
+                   "match-db; default: built here from the motion set)")  # fmt: skip
+    p.add_argument("--motion", default=None,
+                   help="the motion set to match from (default: the checkpoint's)")  # fmt: skip
+    args = p.parse_args(argv)
+    from pgmt.config import ConfigError
+    from pgmt.motion.formats import MotionFormatError
+    from pgmt.motion.matching import MatchDatabase
+    from pgmt.play import PlayError, load_training_state, play_config
+
+    try:
+        script = CommandScript.parse(args.commands)
+        state = load_training_state(Path(args.checkpoint.removeprefix("checkpoint=")))
+        db = (MatchDatabase.load(args.db) if args.db
+              else locomotion_database(play_config(state, 1, 0.0, args.motion).motion))  # fmt: skip
+    except (ValueError, PlayError, ConfigError, MotionFormatError, OSError) as err:
+        print(f"pgmt.joystick: {' '.join(str(err).split())}", file=sys.stderr)
+        return 2
+    duration = args.duration or script.times_s[-1] + 4.0
+    print(run_joystick(state, db, script, duration, args.seed).summary())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
