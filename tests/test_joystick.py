@@ -114,3 +114,16 @@ def test_a_policy_walks_the_commands(db):
     assert report.robot_speed_err_mps < 0.2 and report.robot_turn_err_radps < 0.15
     assert report.tracking.body_pos_error_m < 0.05
     assert "clip switches" in report.summary()
+
+
+def test_a_route_on_a_terrain_tile(db):
+    """``terrain=(family, level)``: the stage-2 env on that tile (the stage-1 policy reads no
+    map), the robot spawned on it; an unknown level is refused by name."""
+    from pgmt.play import load_training_state
+
+    state = load_training_state(STAGE1)
+    report = run_joystick(state, db, CommandScript.parse("0:0.6,0,0"), duration_s=1.0,
+                          terrain=("slopes", 0))  # fmt: skip
+    assert report.tracking.steps == 50 and not report.tracking.fell
+    with pytest.raises(ValueError, match="levels 0..9"):
+        run_joystick(state, db, CommandScript.parse("0:0.6,0,0"), 1.0, terrain=("stairs", 12))

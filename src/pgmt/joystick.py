@@ -1,5 +1,6 @@
 """Joystick locomotion: ``python -m pgmt.joystick CHECKPOINT --commands "T:VX,VY,WZ;..." |
-FILE.json [--duration S] [--seed N] [--db FILE.npz | --motion DATASET]``.
+FILE.json [--terrain FAMILY:LEVEL] [--duration S] [--seed N] [--db FILE.npz | --motion
+DATASET]``.
 
 Planar velocity and turn commands become a flat-ground reference by motion matching over the
 checkpoint's motion set's locomotion clips (`pgmt.motion.matching`), processed as a clip file
@@ -146,8 +147,10 @@ def _planar_velocity(quat_w: torch.Tensor, vel_w: torch.Tensor) -> tuple[np.ndar
     return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]]), yaw
 
 
-def run_joystick(state: dict, db, script: CommandScript, duration_s: float, seed: int = 0):
-    """Drive checkpoint ``state``'s policy with motion-matched references of ``script``."""
+def run_joystick(state: dict, db, script: CommandScript, duration_s: float, seed: int = 0,
+                 terrain: tuple[str, int] | None = None):  # fmt: skip
+    """Drive checkpoint ``state``'s policy with motion-matched references of ``script``, on
+    ``terrain`` = (family, level) (`pgmt.stream.run.stream_env`)."""
     from pgmt import robot
     from pgmt.build import load_eval_policy
     from pgmt.envs.reference import StreamSource
@@ -161,7 +164,7 @@ def run_joystick(state: dict, db, script: CommandScript, duration_s: float, seed
     matcher.reset(db.nearest(_start_query(db, script.at(0.0))))
     source = MatchedSource(matcher, stream, script)
     source.fill(LEAD_FRAMES)
-    env, tile = stream_env(state, db.fps, stream, seed)
+    env, tile = stream_env(state, db.fps, stream, seed, terrain)
     one = torch.zeros(1, dtype=torch.long)
     env.set_episode_specs(one, one, one, one + seed, **tile)
     policy = load_eval_policy(state, env)
@@ -207,6 +210,8 @@ def _start_query(db, command) -> np.ndarray:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from pgmt.render.cli import tile_arg
+
     p = argparse.ArgumentParser(prog="python -m pgmt.joystick",
                                 description=__doc__.split("\n\n")[0])  # fmt: skip
     p.add_argument("checkpoint", help="a training checkpoint ('checkpoint=PATH' works too)")
@@ -214,6 +219,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=None,
                    help="seconds (default: 4 s past the last command change)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--terrain", type=tile_arg, default=None, metavar="FAMILY:LEVEL",
+                   help="a tile of the training terrain, e.g. stairs:5 (default: flat ground; "
+                        "the reference stays a flat-ground one, the policy sees the terrain)")  # fmt: skip
     p.add_argument("--db", default=None, help="a saved MatchDatabase (python -m pgmt.motion "
                    "match-db; default: built here from the motion set)")  # fmt: skip
     p.add_argument("--motion", default=None,
@@ -233,7 +241,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pgmt.joystick: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
     duration = args.duration or script.times_s[-1] + 4.0
-    print(run_joystick(state, db, script, duration, args.seed).summary())
+    try:
+        report = run_joystick(state, db, script, duration, args.seed, args.terrain)
+    except ValueError as err:  # a terrain without that family or level
+        print(f"pgmt.joystick: {err}", file=sys.stderr)
+        return 2
+    print(report.summary())
     return 0
 
 

@@ -13,12 +13,16 @@ from pgmt.envs.reference import StreamSource
 from pgmt.stream.frames import FrameProcessor, stream_clip
 
 
-def stream_env(state: dict, fps: float, stream: StreamSource, seed: int) -> tuple:
-    """The matched evaluation's env for a checkpoint ``state`` with ``stream`` as its reference
-    (flat ground: stage 1 its training floor, stage 2 a flat tile), and the tile's spec fields
-    (``set_episode_specs`` keywords; none in stage 1). Its motion library is one frame of the
-    default pose: the episode's bookkeeping only (every reference read, the first state
-    included, is the stream's)."""
+def stream_env(
+    state: dict, fps: float, stream: StreamSource, seed: int,
+    terrain: tuple[str, int] | None = None,
+) -> tuple:
+    """The matched evaluation's env for a checkpoint ``state`` with ``stream`` as its reference,
+    on ``terrain`` = (family, level), a tile of the training terrain (default: stage 1 its
+    training floor, stage 2 a flat tile), and the tile's spec fields (``set_episode_specs``
+    keywords; none on the floor). The robot starts on a flat spot near the tile's centre (the
+    env's placement). Its motion library is one frame of the default pose: the episode's
+    bookkeeping only (every reference read, the first state included, is the stream's)."""
     import numpy as np
 
     from pgmt.build import build_env
@@ -32,11 +36,13 @@ def stream_env(state: dict, fps: float, stream: StreamSource, seed: int) -> tupl
                  robot.DEFAULT_JOINT_POS[None].astype(np.float64))  # fmt: skip
     motions = MotionLibrary([stream_clip(standing.take(final=True), fps)])
     cfg = play_config(state, num_envs=1, horizon_s=24 * 3600.0)
-    stage = state["stage"]
-    env = build_env(cfg, stage, motions, seed, reference=stream)
+    if terrain is None and state["stage"] == "inject":
+        terrain = ("flat", 0)
+    env = build_env(cfg, "pretrain" if terrain is None else "inject", motions, seed,
+                    reference=stream)  # fmt: skip
     tile = {}
-    if stage == "inject":
-        level, col = pick_tile(env.terrain, "flat", 0, seed=seed)
+    if terrain is not None:
+        level, col = pick_tile(env.terrain, *terrain, seed=seed)
         tile = dict(terrain_levels=torch.tensor([level]), terrain_cols=torch.tensor([col]))
     return env, tile
 
