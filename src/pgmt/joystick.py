@@ -1,6 +1,6 @@
 """Joystick locomotion: ``python -m pgmt.joystick CHECKPOINT --commands "T:VX,VY,WZ;..." |
-FILE.json [--terrain FAMILY:LEVEL] [--duration S] [--seed N] [--db FILE.npz | --motion
-DATASET]``.
+FILE.json [--terrain FAMILY:LEVEL] [--duration S] [--seed N] [--video FILE.mp4] [--db FILE.npz
+| --motion DATASET]``.
 
 Planar velocity and turn commands become a flat-ground reference by motion matching over the
 checkpoint's motion set's locomotion clips (`pgmt.motion.matching`), processed as a clip file
@@ -151,23 +151,10 @@ def run_joystick(state: dict, db, script: CommandScript, duration_s: float, seed
                  terrain: tuple[str, int] | None = None):  # fmt: skip
     """Drive checkpoint ``state``'s policy with motion-matched references of ``script``, on
     ``terrain`` = (family, level) (`pgmt.stream.run.stream_env`)."""
-    from pgmt import robot
-    from pgmt.build import load_eval_policy
-    from pgmt.envs.reference import StreamSource
-    from pgmt.motion.matching import MotionMatcher
-    from pgmt.runconfig import parse_saved
-    from pgmt.stream.run import stream_env, track
+    from pgmt.stream.run import track
 
-    trained = parse_saved(state["config"])
-    stream = StreamSource(trained.env.num_future, robot.NUM_BODIES, robot.NUM_JOINTS)
-    matcher = MotionMatcher(db)
-    matcher.reset(db.nearest(_start_query(db, script.at(0.0))))
-    source = MatchedSource(matcher, stream, script)
-    source.fill(LEAD_FRAMES)
-    env, tile = stream_env(state, db.fps, stream, seed, terrain)
+    env, policy, stream, source = _setup(state, db, script, seed, terrain)
     one = torch.zeros(1, dtype=torch.long)
-    env.set_episode_specs(one, one, one, one + seed, **tile)
-    policy = load_eval_policy(state, env)
     dt = env.dt
     window = round(SETTLE_S / dt)  # errors of 1-s means: the gait's own sway averages out
     errs = {"ref_v": [], "ref_w": [], "bot_v": [], "bot_w": []}
@@ -197,7 +184,44 @@ def run_joystick(state: dict, db, script: CommandScript, duration_s: float, seed
     record = track(env, policy, round(duration_s / dt), before_step)
     mean = lambda xs: float(np.mean(xs)) if xs else float("nan")  # noqa: E731
     return JoystickReport(record, mean(errs["ref_v"]), mean(errs["ref_w"]), mean(errs["bot_v"]),
-                          mean(errs["bot_w"]), matcher.switches)  # fmt: skip
+                          mean(errs["bot_w"]), source.matcher.switches)  # fmt: skip
+
+
+def _setup(state: dict, db, script: CommandScript, seed: int, terrain):
+    """The env (its episode fixed), policy, stream and matched source of a joystick run."""
+    from pgmt import robot
+    from pgmt.build import load_eval_policy
+    from pgmt.envs.reference import StreamSource
+    from pgmt.motion.matching import MotionMatcher
+    from pgmt.runconfig import parse_saved
+    from pgmt.stream.run import stream_env
+
+    trained = parse_saved(state["config"])
+    stream = StreamSource(trained.env.num_future, robot.NUM_BODIES, robot.NUM_JOINTS,
+                          capacity=1 << 16)  # a scripted route is made ahead: keep all of it
+    matcher = MotionMatcher(db)
+    matcher.reset(db.nearest(_start_query(db, script.at(0.0))))
+    source = MatchedSource(matcher, stream, script)
+    source.fill(LEAD_FRAMES)
+    env, tile = stream_env(state, db.fps, stream, seed, terrain)
+    one = torch.zeros(1, dtype=torch.long)
+    env.set_episode_specs(one, one, one, one + seed, **tile)
+    return env, load_eval_policy(state, env), stream, source
+
+
+def joystick_video(state: dict, db, script: CommandScript, duration_s: float, path: Path,
+                   seed: int = 0, terrain=None) -> list:  # fmt: skip
+    """The run of `run_joystick` as a video (`pgmt.render.episode.render_episodes`): the
+    route's reference is made in full first (the commands are scripted, so the policy sees
+    the same reference as in the paced run)."""
+    from pgmt.render.episode import render_episodes
+
+    env, policy, _, source = _setup(state, db, script, seed, terrain)
+    steps = round(duration_s / env.dt)
+    source.fill(steps + 1 + LEAD_FRAMES)
+    where = "flat" if terrain is None else f"{terrain[0]} L{terrain[1]}"
+    return render_episodes(env, policy, steps, [path],
+                           titles=[f"joystick | {where} | {state['stage']}"])  # fmt: skip
 
 
 def _start_query(db, command) -> np.ndarray:
@@ -224,6 +248,8 @@ def main(argv: list[str] | None = None) -> int:
                         "the reference stays a flat-ground one, the policy sees the terrain)")  # fmt: skip
     p.add_argument("--db", default=None, help="a saved MatchDatabase (python -m pgmt.motion "
                    "match-db; default: built here from the motion set)")  # fmt: skip
+    p.add_argument("--video", default=None, metavar="FILE.mp4",
+                   help="also write the run as a video (extra video; MUJOCO_GL=egl headless)")  # fmt: skip
     p.add_argument("--motion", default=None,
                    help="the motion set to match from (default: the checkpoint's)")  # fmt: skip
     args = p.parse_args(argv)
@@ -241,12 +267,21 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pgmt.joystick: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
     duration = args.duration or script.times_s[-1] + 4.0
+    from pgmt.render.gl import RenderUnavailable, check_offscreen
+    from pgmt.render.video import VideoDependencyError, check_video
+
     try:
+        if args.video:  # before any work: a file that cannot be written, no GL context
+            check_video(Path(args.video), 50.0, (640, 480))
+            check_offscreen()
         report = run_joystick(state, db, script, duration, args.seed, args.terrain)
-    except ValueError as err:  # a terrain without that family or level
+        print(report.summary())
+        if args.video:
+            joystick_video(state, db, script, duration, Path(args.video), args.seed, args.terrain)
+            print(f"wrote {args.video}")
+    except (ValueError, RenderUnavailable, VideoDependencyError) as err:
         print(f"pgmt.joystick: {err}", file=sys.stderr)
         return 2
-    print(report.summary())
     return 0
 
 
