@@ -2,7 +2,7 @@
 
 An episode is (clip, start frame, episode seed, terrain tile). Training draws them (the
 sampler or uniform, the curriculum's tile); evaluation fixes the next episode of chosen envs
-with `EpisodeSpecs`. Either way the same per-episode arithmetic runs on a selection
+with `PendingSpecs`. Either way the same per-episode arithmetic runs on a selection
 (`pgmt.selection`: indices, or a mask over all envs on the sync-free path).
 """
 
@@ -47,7 +47,7 @@ class EpisodeSpec:
         return self.given & (self.col != NO_SPEC)
 
 
-class EpisodeSpecs:
+class PendingSpecs:
     """The pending spec of every env's next episode, consumed at that env's next reset."""
 
     FIELDS = ("clip", "frame", "seed", "level", "col")

@@ -37,7 +37,7 @@ from pgmt.envs.actuation import ActuationMixin
 from pgmt.envs.autoreset import FastAutoresetMixin
 from pgmt.envs.config import EnvConfig
 from pgmt.envs.episode_stats import EpisodeStatsMixin
-from pgmt.envs.episodes import EpisodeSpecs, EpisodeStartMixin
+from pgmt.envs.episodes import PendingSpecs, EpisodeStartMixin
 from pgmt.envs.ground import GroundGrid
 from pgmt.envs.layout import g1_layout
 from pgmt.envs.recovery import RecoveryPool, RecoverySchedule
@@ -251,7 +251,7 @@ class TrackingEnv(
         self._episode_block = torch.zeros(n, len(FAMILIES) + 3, **f32)
         self.history = ob.HistoryBuffer(n, cfg.history_len, ob.PROPRIO_DIM, device)
         self.episode_return = torch.zeros(n, len(self.reward_groups), **f32)
-        self.pending_specs = EpisodeSpecs(n, device)
+        self.pending_specs = PendingSpecs(n, device)
         self._spec_episode = torch.zeros(n, **lg)  # 1: the current episode came from a spec
         self._stats = self._zero_stats()
         self._priv = ob.privileged_layout(robot.NUM_BODIES)
