@@ -37,7 +37,7 @@ from pgmt.envs.actuation import ActuationMixin
 from pgmt.envs.autoreset import FastAutoresetMixin
 from pgmt.envs.config import EnvConfig
 from pgmt.envs.episode_stats import EpisodeStatsMixin
-from pgmt.envs.episodes import PendingSpecs, EpisodeStartMixin
+from pgmt.envs.episodes import EpisodeStartMixin, PendingSpecs
 from pgmt.envs.ground import GroundGrid
 from pgmt.envs.layout import g1_layout
 from pgmt.envs.recovery import RecoveryPool, RecoverySchedule
