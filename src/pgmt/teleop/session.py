@@ -3,8 +3,9 @@ a `StreamSource` fed from a `FrameReceiver`, one control step per ``dt`` of wall
 
 Latency: the loop starts once ``latency_s`` of frames have arrived, so with a sender in real
 time the stream holds about that much of its future at every step: the policy sees its true
-future reference up to that offset and the newest frame held beyond it (a 0.3 s latency shows
-all five future frames). A step whose own frame has not arrived (a late or lost packet) holds
+future reference up to that offset and the newest frame held beyond it (a frame is made once
+the row after it has come, so about one sender period less; 0.35 s at 30 Hz shows all five
+future frames, the farthest 0.3 s ahead). A step whose own frame has not arrived (a late or lost packet) holds
 the newest frame and counts as held; the stream catches up when rows come again.
 """
 
