@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from pgmt.models import ActorConfig, CriticConfig, build_module
+from pgmt.models import ActorConfig, CriticConfig, instantiate
 
 torch.manual_seed(0)
 BATCHES = [(6,), (3, 4)]
@@ -13,7 +13,7 @@ BATCHES = [(6,), (3, 4)]
 
 @pytest.mark.parametrize("batch", BATCHES)
 def test_actor_head_shapes_and_state_independent_std(batch):
-    head = build_module(ActorConfig(init_std=0.5))
+    head = instantiate(ActorConfig(init_std=0.5))
     loc, scale = head(torch.randn(*batch, 96), torch.randn(*batch, 128))
     assert loc.shape == scale.shape == (*batch, 29)
     assert torch.allclose(scale, torch.full_like(scale, 0.5))
@@ -25,12 +25,12 @@ def test_actor_head_shapes_and_state_independent_std(batch):
 @pytest.mark.parametrize("batch", BATCHES)
 @pytest.mark.parametrize("kind,width", [("split", 3), ("aggregate", 1)])
 def test_critic_head_shapes(batch, kind, width):
-    head = build_module(CriticConfig(priv_dim=40, critic_type=kind))
+    head = instantiate(CriticConfig(priv_dim=40, critic_type=kind))
     assert head(torch.randn(*batch, 40), torch.randn(*batch, 128)).shape == (*batch, width)
 
 
 def _trained_critic():
-    head = build_module(CriticConfig(priv_dim=40))
+    head = instantiate(CriticConfig(priv_dim=40))
     with torch.no_grad():
         for p in head.parameters():
             p.add_(0.02 * torch.randn_like(p))
@@ -61,7 +61,7 @@ def test_extend_groups_new_head_learns_and_errors():
 
 
 def test_aggregate_extend_keeps_single_value():
-    head = build_module(CriticConfig(priv_dim=40, critic_type="aggregate"))
+    head = instantiate(CriticConfig(priv_dim=40, critic_type="aggregate"))
     x, s = torch.randn(5, 40), torch.randn(5, 128)
     before = head(x, s)
     head.extend_groups(["upper", "lower", "terrain", "aux"])
@@ -82,9 +82,9 @@ def test_extend_privileged_appends_zero_weight_inputs():
 
 def test_heads_reject_bad_input():
     with pytest.raises(ValueError, match="priv_dim"):
-        build_module(CriticConfig(priv_dim=0))
+        instantiate(CriticConfig(priv_dim=0))
     with pytest.raises(ValueError, match="critic_type"):
-        build_module(CriticConfig(priv_dim=3, critic_type="multi"))
-    head = build_module(CriticConfig(priv_dim=40))
+        instantiate(CriticConfig(priv_dim=3, critic_type="multi"))
+    head = instantiate(CriticConfig(priv_dim=40))
     with pytest.raises(ValueError, match="privileged"):
         head(torch.randn(2, 41), torch.randn(2, 128))

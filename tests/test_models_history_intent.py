@@ -4,7 +4,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from pgmt.models import HistoryAttentionConfig, IntentFusionConfig, build_module
+from pgmt.models import HistoryAttentionConfig, IntentFusionConfig, instantiate
 from pgmt.models.attention import rope_cos_sin, rope_inverse_frequencies, rope_rotate
 from pgmt.models.intent import reference_positions
 
@@ -14,7 +14,7 @@ BATCHES = [(6,), (3, 4)]
 
 @pytest.mark.parametrize("batch", BATCHES)
 def test_history_attention_shapes(batch):
-    m = build_module(HistoryAttentionConfig())
+    m = instantiate(HistoryAttentionConfig())
     out = m(torch.randn(*batch, 96), torch.randn(*batch, 10, 96))
     assert out.shape == (*batch, 128)
 
@@ -22,7 +22,7 @@ def test_history_attention_shapes(batch):
 def test_history_attention_folds_its_projections():
     """One query over ten frames takes the folded path: the [B, 10, 256] projected keys and
     values are never formed."""
-    m = build_module(HistoryAttentionConfig())
+    m = instantiate(HistoryAttentionConfig())
     calls = []
     m.attention.kv_proj.register_forward_hook(lambda *a: calls.append(1))
     m(torch.randn(6, 96), torch.randn(6, 10, 96)).sum().backward()
@@ -32,7 +32,7 @@ def test_history_attention_folds_its_projections():
 def test_ifm_folds_its_value_projection():
     """s_hist over 1 + 5 reference + 4 terrain tokens: the keys are projected (RoPE), the
     values are not ([B, 10, 128] of them are never formed)."""
-    ifm = build_module(IntentFusionConfig(num_terrain_tokens=4, terrain_gate_init=1.0))
+    ifm = instantiate(IntentFusionConfig(num_terrain_tokens=4, terrain_gate_init=1.0))
     calls = []
     ifm.attention.kv_proj.register_forward_hook(lambda *a: calls.append(1))
     out = ifm(torch.randn(6, 128), torch.randn(6, 5, 61), torch.randn(6, 4, 128))
@@ -42,7 +42,7 @@ def test_ifm_folds_its_value_projection():
 
 
 def test_history_attention_knows_frame_order():
-    m = build_module(HistoryAttentionConfig())
+    m = instantiate(HistoryAttentionConfig())
     o, h = torch.randn(5, 96), torch.randn(5, 10, 96)
     base = m(o, h)
     assert not torch.allclose(base, m(o, h.flip(1)), atol=1e-5)
@@ -53,7 +53,7 @@ def test_history_attention_knows_frame_order():
 
 
 def test_history_attention_rejects_bad_shapes():
-    m = build_module(HistoryAttentionConfig())
+    m = instantiate(HistoryAttentionConfig())
     with pytest.raises(ValueError, match="history"):
         m(torch.randn(4, 96), torch.randn(4, 9, 96))
     with pytest.raises(ValueError, match="batch"):
@@ -62,14 +62,14 @@ def test_history_attention_rejects_bad_shapes():
 
 def test_reference_positions_are_the_frame_offsets():
     assert reference_positions(5).tolist() == [0.0, 1.0, 3.0, 7.0, 15.0]
-    ifm = build_module(IntentFusionConfig(num_ref_frames=4, num_terrain_tokens=2))
+    ifm = instantiate(IntentFusionConfig(num_ref_frames=4, num_terrain_tokens=2))
     assert ifm.kv_positions.tolist() == [0.0, 0.0, 1.0, 3.0, 7.0, 0.0, 0.0]
 
 
 @pytest.mark.parametrize("batch", BATCHES)
 @pytest.mark.parametrize("n_terrain", [0, 4])
 def test_ifm_shapes(batch, n_terrain):
-    ifm = build_module(IntentFusionConfig(num_terrain_tokens=n_terrain))
+    ifm = instantiate(IntentFusionConfig(num_terrain_tokens=n_terrain))
     z = torch.randn(*batch, n_terrain, 128) if n_terrain else None
     out = ifm(torch.randn(*batch, 128), torch.randn(*batch, 5, 61), z)
     assert out.shape == (*batch, 128)
@@ -77,7 +77,7 @@ def test_ifm_shapes(batch, n_terrain):
 
 def test_ifm_matches_float64_reference():
     """RoPE cross-attention written out independently: rotate keys by 2^k - 1, query at 0."""
-    ifm = build_module(IntentFusionConfig(token_dim=16, num_heads=2, num_ref_frames=3)).double()
+    ifm = instantiate(IntentFusionConfig(token_dim=16, num_heads=2, num_ref_frames=3)).double()
     s, c = torch.randn(4, 16, dtype=torch.float64), torch.randn(4, 3, 61, dtype=torch.float64)
     a = ifm.attention
     tokens = torch.cat((s[:, None], c @ ifm.ref_proj.weight.T + ifm.ref_proj.bias), 1)  # [4,4,16]
@@ -93,7 +93,7 @@ def test_ifm_matches_float64_reference():
 
 
 def test_ifm_uses_reference_positions():
-    ifm = build_module(IntentFusionConfig())
+    ifm = instantiate(IntentFusionConfig())
     s, c = torch.randn(8, 128), torch.randn(8, 5, 61)
     swapped = c[:, [1, 0, 2, 3, 4]]
     assert not torch.allclose(ifm(s, c), ifm(s, swapped), atol=1e-5)
@@ -104,8 +104,8 @@ def test_ifm_uses_reference_positions():
 
 
 def test_terrain_gate_zero_reproduces_stage1_and_one_is_plain_attention():
-    ifm1 = build_module(IntentFusionConfig())
-    ifm2 = build_module(IntentFusionConfig(num_terrain_tokens=3, terrain_gate_init=0.0))
+    ifm1 = instantiate(IntentFusionConfig())
+    ifm2 = instantiate(IntentFusionConfig(num_terrain_tokens=3, terrain_gate_init=0.0))
     missing = ifm2.load_state_dict(ifm1.state_dict(), strict=False).missing_keys
     assert missing == ["terrain_gate"]
     s, c, z = torch.randn(7, 128), torch.randn(7, 5, 61), 5 * torch.randn(7, 3, 128)
@@ -128,12 +128,12 @@ def test_terrain_gate_zero_reproduces_stage1_and_one_is_plain_attention():
 
 def test_ifm_rejects_missing_or_extra_terrain_tokens():
     with pytest.raises(ValueError, match="terrain_tokens"):
-        build_module(IntentFusionConfig(num_terrain_tokens=2))(
+        instantiate(IntentFusionConfig(num_terrain_tokens=2))(
             torch.randn(2, 128), torch.randn(2, 5, 61)
         )
     with pytest.raises(ValueError, match="stage 1"):
-        build_module(IntentFusionConfig())(
+        instantiate(IntentFusionConfig())(
             torch.randn(2, 128), torch.randn(2, 5, 61), torch.randn(2, 2, 128)
         )
     with pytest.raises(ValueError, match="reference"):
-        build_module(IntentFusionConfig())(torch.randn(2, 128), torch.randn(2, 4, 61))
+        instantiate(IntentFusionConfig())(torch.randn(2, 128), torch.randn(2, 4, 61))

@@ -8,7 +8,7 @@ from pgmt.models import (
     FixedEncoderConfig,
     GlimpseEncoderConfig,
     ZeroMapEncoderConfig,
-    build_module,
+    instantiate,
 )
 from pgmt.models.terrain import bilinear_crops, crop_offsets_m, map_cell_xy_b, ring_locations_m
 
@@ -61,7 +61,7 @@ def test_crops_of_a_plane_and_their_gradient_in_the_centre():
 
 
 def test_fixed_crops_equal_map_cells():
-    enc = build_module(FixedEncoderConfig())
+    enc = instantiate(FixedEncoderConfig())
     m = torch.randn(3, 21, 21)
     crops = bilinear_crops(m, enc.locations_m.expand(3, -1, -1), enc.tokenizer.offsets_m, 1.0)
     # (x, y) = (0.2, 0.2): columns 10..14, rows 10..14; (-0.2, 0.2): columns 6..10, rows 10..14
@@ -77,7 +77,7 @@ def test_fixed_crops_equal_map_cells():
 @pytest.mark.parametrize("kind", list(CONFIGS))
 @pytest.mark.parametrize("batch", BATCHES)
 def test_encoder_shapes(kind, batch):
-    enc = build_module(CONFIGS[kind])
+    enc = instantiate(CONFIGS[kind])
     tokens, centres = enc(*_inputs(*batch))
     assert tokens.shape == (*batch, N_TOKENS[kind], 128)
     assert centres.shape == (*batch, N_TOKENS[kind], 2)
@@ -88,7 +88,7 @@ def test_glimpse_selector_learns_through_the_crops():
     """Loss on tokens whose MLP ignores the centre coordinates: the selector's gradient can only
     come through the crop values, so it is nonzero on a sloped map and exactly zero on a flat
     one. Detached or nearest-cell crops would give zero in both cases."""
-    enc = build_module(GlimpseEncoderConfig())
+    enc = instantiate(GlimpseEncoderConfig())
     with torch.no_grad():
         enc.tokenizer.net[0].weight[:, 25:] = 0.0  # drop the (x, y) inputs of the token MLP
     _, s, c = _inputs(6)
@@ -105,7 +105,7 @@ def test_glimpse_selector_learns_through_the_crops():
 
 
 def test_glimpse_locations_bounded_and_start_apart():
-    enc = build_module(GlimpseEncoderConfig())
+    enc = instantiate(GlimpseEncoderConfig())
     m, s, c = _inputs(16)
     loc = enc.locations(m, s, c)  # [16, 4, 2]
     assert torch.allclose(loc, ring_locations_m(4).expand(16, 4, 2), atol=0.1)
@@ -119,12 +119,12 @@ def test_glimpse_locations_bounded_and_start_apart():
 
 
 def test_none_encoder_ignores_the_map_and_matches_glimpse_size():
-    enc = build_module(ZeroMapEncoderConfig())
+    enc = instantiate(ZeroMapEncoderConfig())
     m, s, c = _inputs(4)
     t1, _ = enc(m, s, c)
     t2, _ = enc(torch.randn_like(m), s, c)
     assert torch.equal(t1, t2)
-    glimpse = build_module(GlimpseEncoderConfig())
+    glimpse = instantiate(GlimpseEncoderConfig())
     n = sum(p.numel() for p in enc.parameters())
     assert n == sum(p.numel() for p in glimpse.parameters())
     glimpse.load_state_dict(enc.state_dict())
@@ -132,7 +132,7 @@ def test_none_encoder_ignores_the_map_and_matches_glimpse_size():
 
 
 def test_cnn_reads_the_map_only():
-    enc = build_module(CnnEncoderConfig())
+    enc = instantiate(CnnEncoderConfig())
     m, s, c = _inputs(4)
     t, centres = enc(m, s, c)
     assert torch.equal(t, enc(m, torch.randn_like(s), torch.randn_like(c))[0])
@@ -143,12 +143,12 @@ def test_cnn_reads_the_map_only():
 
 
 def test_encoders_reject_bad_input():
-    enc = build_module(GlimpseEncoderConfig())
+    enc = instantiate(GlimpseEncoderConfig())
     with pytest.raises(ValueError, match="elevation"):
         enc(torch.randn(2, 20, 21), torch.randn(2, 128), torch.randn(2, 5, 61))
     with pytest.raises(ValueError, match="reference"):
         enc(torch.randn(2, 21, 21), torch.randn(2, 128), torch.randn(3, 5, 61))
     with pytest.raises(ValueError, match="leave the map"):
-        build_module(FixedEncoderConfig(locations_m=[[1.5, 0.0]]))
+        instantiate(FixedEncoderConfig(locations_m=[[1.5, 0.0]]))
     with pytest.raises(ValueError, match="max_offset_m"):
-        build_module(GlimpseEncoderConfig(max_offset_m=2.0))
+        instantiate(GlimpseEncoderConfig(max_offset_m=2.0))

@@ -14,7 +14,7 @@ from pgmt.models.config import (
     PolicyConfig,
     PolicyTerrainConfig,
     ZeroMapEncoderConfig,
-    build_module,
+    instantiate,
 )
 from pgmt.models.heads import ActorHead, CriticHead
 from pgmt.models.history import HistoryAttention
@@ -49,7 +49,7 @@ __all__ = [
     "TerrainEncoder",
     "ZeroMapEncoderConfig",
     "ZeroMapTerrainEncoder",
-    "build_module",
+    "instantiate",
     "build_policy",
     "inject_perception",
 ]

@@ -1,15 +1,14 @@
 """Config dataclasses of the policy modules (one per module, plus the flat `PolicyConfig`).
 
 Every module config carries ``_target_`` (the class it builds) and exactly that class's
-constructor keywords, so ``hydra.utils.instantiate`` or `build_module` turn it into the module.
+constructor keywords, so ``hydra.utils.instantiate`` (`instantiate`) turns it into the module.
 `PolicyConfig` is the one a run composes; it derives the module configs so that no default is
-written twice. This file never imports Hydra.
+written twice. Hydra is imported only when a module is built.
 """
 
 from __future__ import annotations
 
-import importlib
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any
 
 from pgmt.reward_groups import STAGE1_GROUPS
@@ -418,12 +417,16 @@ class PolicyConfig:
         )
 
 
-def build_module(cfg: Any) -> Any:
-    """Instantiate a module config without Hydra: import ``cfg._target_`` and call it with the
-    remaining fields (a dataclass or a mapping)."""
-    kwargs = dict(asdict(cfg) if hasattr(cfg, "__dataclass_fields__") else cfg)
-    target = kwargs.pop("_target_", None)
-    if not isinstance(target, str) or "." not in target:
-        raise ValueError(f"config has no usable _target_ (got {target!r})")
-    module_name, attr = target.rsplit(".", 1)
-    return getattr(importlib.import_module(module_name), attr)(**kwargs)
+def instantiate(cfg: Any) -> Any:
+    """The module a config describes: ``hydra.utils.instantiate`` of its ``_target_`` with its
+    other fields as keywords (lists as Python lists). A constructor's own error (a bad size, an
+    unknown name) is raised as it is, not wrapped in Hydra's."""
+    from hydra.errors import InstantiationException
+    from hydra.utils import instantiate as hydra_instantiate
+
+    try:
+        return hydra_instantiate(cfg, _convert_="all")
+    except InstantiationException as err:
+        if err.__cause__ is not None:
+            raise err.__cause__ from None
+        raise

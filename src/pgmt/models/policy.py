@@ -33,7 +33,7 @@ from torch import nn
 from torchrl.modules import IndependentNormal, ProbabilisticActor
 
 from pgmt.config import from_mapping
-from pgmt.models.config import PolicyConfig, PolicyTerrainConfig, build_module
+from pgmt.models.config import PolicyConfig, PolicyTerrainConfig, instantiate
 from pgmt.models.heads import ActorHead, CriticHead
 from pgmt.models.history import HistoryAttention
 from pgmt.models.intent import IntentFusion
@@ -64,13 +64,13 @@ class PGMTPolicy(nn.Module):
         super().__init__()
         cfg.validate()
         self.cfg = cfg
-        self.history: HistoryAttention = build_module(cfg.history_config())
+        self.history: HistoryAttention = instantiate(cfg.history_config())
         tcfg = cfg.terrain_config()
-        self.terrain: TerrainEncoder | None = None if tcfg is None else build_module(tcfg)
+        self.terrain: TerrainEncoder | None = None if tcfg is None else instantiate(tcfg)
         tokens = 0 if self.terrain is None else self.terrain.num_tokens
-        self.ifm: IntentFusion = build_module(cfg.ifm_config(tokens))
-        self.actor_head: ActorHead = build_module(cfg.actor_config())
-        self.critic_head: CriticHead = build_module(cfg.critic_config())
+        self.ifm: IntentFusion = instantiate(cfg.ifm_config(tokens))
+        self.actor_head: ActorHead = instantiate(cfg.actor_config())
+        self.critic_head: CriticHead = instantiate(cfg.critic_config())
         # Wrappers are kept in a plain dict: registering them would list every parameter twice.
         self._td: dict[str, Any] = {}
         self._build_wrappers()
