@@ -348,6 +348,41 @@ def test_set_qvel_pushes(sim):
     assert sim.qpos[2, 1] > 0.005 and sim.qpos[[0, 1, 3], 1].abs().max() < 1e-4
 
 
+def test_set_body_force_is_held_until_set_again_and_cleared_by_a_reset(sim, model):
+    """500 N sideways on world 2's pelvis, held for two control steps: its state equals C
+    MuJoCo's with that ``xfrc_applied`` (the others' without); a reset of world 2 clears it."""
+    _fresh(sim)
+    qpos0, qvel0 = sim.qpos.clone(), sim.qvel.clone()
+    force = torch.zeros(N, robot.NUM_BODIES, 3)
+    force[2, 0, 1] = 500.0
+    sim.set_body_force(force)
+    for _ in range(2):
+        sim.step(_default_targets())
+    ref_model = _c_model(model)
+    pelvis = mujoco.mj_name2id(ref_model, mujoco.mjtObj.mjOBJ_BODY, robot.BODY_NAMES[0])
+    tol = 1e-6 if sim.backend == "mujoco" else 2e-3
+    for w in (1, 2):
+        d = mujoco.MjData(ref_model)
+        d.qpos[:], d.qvel[:] = qpos0[w].double().numpy(), qvel0[w].double().numpy()
+        d.ctrl[_act_ids(ref_model)] = np.array(robot.DEFAULT_JOINT_POS)
+        d.xfrc_applied[pelvis, 1] = 500.0 if w == 2 else 0.0
+        for _ in range(2 * DECIMATION):
+            mujoco.mj_step(ref_model, d)
+        np.testing.assert_allclose(sim.qvel[w].double().numpy(), d.qvel, atol=tol)
+    assert float(sim.qvel[2, 1]) > 0.3  # it moved (the unforced ones stand)
+    sim.reset(_ids(2), qpos0[2:3], qvel0[2:3])  # the force is still set; the reset clears it
+    sim.step(_default_targets())
+    d = mujoco.MjData(ref_model)
+    d.qpos[:], d.qvel[:] = qpos0[2].double().numpy(), qvel0[2].double().numpy()
+    d.ctrl[_act_ids(ref_model)] = np.array(robot.DEFAULT_JOINT_POS)
+    for _ in range(DECIMATION):
+        mujoco.mj_step(ref_model, d)
+    np.testing.assert_allclose(sim.qvel[2].double().numpy(), d.qvel, atol=tol)
+    sim.set_body_force(torch.zeros(N, robot.NUM_BODIES, 3))
+    with pytest.raises(ValueError, match="force_w"):
+        sim.set_body_force(torch.zeros(N, robot.NUM_BODIES))
+
+
 # --------------------------------------------------------------------------------- parity
 def test_mujoco_mjwarp_parity(sim, model):
     """mjwarp (float32) tracks C MuJoCo from the same state under the same actions.
