@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pgmt.joystick import CommandScript, run_joystick
+from pgmt.joystick import CommandScript, FeedingPolicy, KeyCommands, joystick_setup, run_joystick
 from pgmt.motion.builtin import builtin_clips
 from pgmt.motion.config import MotionConfig
 from pgmt.motion.matching import MatchDatabase, MotionMatcher, command_path
@@ -127,3 +127,40 @@ def test_a_route_on_a_terrain_tile(db):
     assert report.tracking.steps == 50 and not report.tracking.fell
     with pytest.raises(ValueError, match="levels 0..9"):
         run_joystick(state, db, CommandScript.parse("0:0.6,0,0"), 1.0, terrain=("stairs", 12))
+
+
+def test_keys_steer_a_live_reference(db):
+    """The viewer's keys without the viewer: presses change the command from then on (within
+    limits); a policy fed through `FeedingPolicy` stands, then walks once 'up' is pressed."""
+    import torch
+
+    from pgmt.play import load_training_state
+    from pgmt.stream.run import track
+
+    keys = KeyCommands()
+    for _ in range(20):
+        keys.press(265)  # up
+    assert keys.at(0.0) == (1.2, 0.0, 0.0)  # capped
+    keys.press(32)
+    keys.press(263), keys.press(44), keys.press(999)  # left, comma, nothing
+    assert keys.at(1.0) == (0.0, 0.1, 0.2) and keys.changed_s == 0.0
+    keys.press(32)
+
+    env, policy, stream, source = joystick_setup(load_training_state(STAGE1), db, keys, 0, None)
+
+    def press_up(k: int) -> bool:
+        if k == 100:
+            for _ in range(6):
+                keys.press(265)
+        return True
+
+    record = track(env, FeedingPolicy(policy, env, source), 300, press_up)
+    assert not record.fell and record.steps == 300
+    one = torch.zeros(1, dtype=torch.long)
+
+    def speed(frames: range) -> float:
+        f = stream.read_frame(one.expand(len(frames)), torch.tensor(list(frames)))
+        return float(f.body_lin_vel_w[:, 0, :2].norm(dim=-1).mean())
+
+    assert speed(range(20, 100)) < 0.1
+    assert speed(range(200, 300)) == pytest.approx(0.6, abs=0.1)

@@ -1,6 +1,6 @@
 """Joystick locomotion: ``python -m pgmt.joystick CHECKPOINT --commands "T:VX,VY,WZ;..." |
-FILE.json [--terrain FAMILY:LEVEL] [--duration S] [--seed N] [--video FILE.mp4] [--db FILE.npz
-| --motion DATASET]``.
+FILE.json | --viewer [--terrain FAMILY:LEVEL] [--duration S] [--seed N] [--video FILE.mp4]
+[--db FILE.npz | --motion DATASET]``.
 
 Planar velocity and turn commands become a flat-ground reference by motion matching over the
 checkpoint's motion set's locomotion clips (`pgmt.motion.matching`), processed as a clip file
@@ -9,7 +9,9 @@ Commands are piecewise constant from each time on: ``0:0.6,0,0;4:0.6,0,0.4`` wal
 0.6 m/s, then turns left at 0.4 rad/s from 4 s; a JSON file holds the same as a list of
 ``{"t": s, "vx": m/s, "vy": m/s, "yaw_rate": rad/s}``. The generator runs 16 frames ahead of
 the env (the policy reads 15 frames, 0.3 s, of future reference), so a command reaches the
-reference when it is issued and the robot's feet about 0.3 s later.
+reference when it is issued and the robot's feet about 0.3 s later. ``--viewer`` drives it
+from the keyboard in MuJoCo's viewer instead (`KeyCommands`: arrows for speed and turn, ``,``
+``.`` sideways, space to stop).
 
 It prints how the reference and the robot followed the commands (their pelvis's mean velocity
 in its heading frame and its turn rate over the last second, against the command, wherever
@@ -74,6 +76,57 @@ class CommandScript:
         if not items or times[0] != 0.0 or any(b <= a for a, b in zip(times, times[1:])):
             raise ValueError(f"commands {text!r}: the times must start at 0 and increase")
         return cls(tuple(times), tuple(c for _, c in items))
+
+
+class KeyCommands:
+    """Commands from keys, for the viewer: the arrows step the forward speed (up, down) and
+    the turn rate (left, right), ``,`` / ``.`` the sideways speed, space stops. Each press
+    changes the command from then on (`at` ignores the time; `settled` counts from the last
+    press)."""
+
+    STEP = {"vx": 0.1, "vy": 0.1, "yaw_rate": 0.2}
+    LIMITS = {"vx": (-0.6, 1.2), "vy": (-0.4, 0.4), "yaw_rate": (-1.0, 1.0)}
+    KEYS = {265: ("vx", 1), 264: ("vx", -1), 263: ("yaw_rate", 1), 262: ("yaw_rate", -1),
+            44: ("vy", 1), 46: ("vy", -1)}  # GLFW codes: up, down, left, right, comma, period
+    SPACE = 32
+
+    def __init__(self) -> None:
+        self.command = {"vx": 0.0, "vy": 0.0, "yaw_rate": 0.0}
+        self.changed_s = 0.0
+        self.now_s = 0.0
+
+    def press(self, keycode: int) -> None:
+        """A key of the viewer's ``key_callback`` (unknown keys do nothing)."""
+        if keycode == self.SPACE:
+            self.command = dict.fromkeys(self.command, 0.0)
+        elif keycode in self.KEYS:
+            name, sign = self.KEYS[keycode]
+            lo, hi = self.LIMITS[name]
+            value = round(self.command[name] + sign * self.STEP[name], 6)
+            self.command[name] = min(hi, max(lo, value))
+        else:
+            return
+        self.changed_s = self.now_s
+
+    def at(self, t_s: float) -> tuple[float, float, float]:
+        self.now_s = t_s
+        return self.command["vx"], self.command["vy"], self.command["yaw_rate"]
+
+    def settled(self, t_s: float) -> bool:
+        return t_s - self.changed_s >= SETTLE_S
+
+
+class FeedingPolicy:
+    """``policy`` that first has ``source`` make the reference the env's next step reads (for
+    loops that call only the policy: the viewer, the video)."""
+
+    def __init__(self, policy, env, source) -> None:
+        self.policy, self.env, self.source = policy, env, source
+        self.in_keys = getattr(policy, "in_keys", None)
+
+    def __call__(self, td):
+        self.source.fill(int(self.env.step_count[0]) + 1 + LEAD_FRAMES)
+        return self.policy(td)
 
 
 def locomotion_database(motions_cfg, tag: str = "locomotion"):
@@ -153,7 +206,7 @@ def run_joystick(state: dict, db, script: CommandScript, duration_s: float, seed
     ``terrain`` = (family, level) (`pgmt.stream.run.stream_env`)."""
     from pgmt.stream.run import track
 
-    env, policy, stream, source = _setup(state, db, script, seed, terrain)
+    env, policy, stream, source = joystick_setup(state, db, script, seed, terrain)
     one = torch.zeros(1, dtype=torch.long)
     dt = env.dt
     window = round(SETTLE_S / dt)  # errors of 1-s means: the gait's own sway averages out
@@ -187,7 +240,7 @@ def run_joystick(state: dict, db, script: CommandScript, duration_s: float, seed
                           mean(errs["bot_w"]), source.matcher.switches)  # fmt: skip
 
 
-def _setup(state: dict, db, script: CommandScript, seed: int, terrain):
+def joystick_setup(state: dict, db, script: CommandScript, seed: int, terrain):
     """The env (its episode fixed), policy, stream and matched source of a joystick run."""
     from pgmt import robot
     from pgmt.build import load_eval_policy
@@ -216,12 +269,24 @@ def joystick_video(state: dict, db, script: CommandScript, duration_s: float, pa
     the same reference as in the paced run)."""
     from pgmt.render.episode import render_episodes
 
-    env, policy, _, source = _setup(state, db, script, seed, terrain)
+    env, policy, _, source = joystick_setup(state, db, script, seed, terrain)
     steps = round(duration_s / env.dt)
     source.fill(steps + 1 + LEAD_FRAMES)
     where = "flat" if terrain is None else f"{terrain[0]} L{terrain[1]}"
     return render_episodes(env, policy, steps, [path],
                            titles=[f"joystick | {where} | {state['stage']}"])  # fmt: skip
+
+
+def joystick_viewer(state: dict, db, duration_s: float, seed: int = 0, terrain=None) -> None:
+    """Walk the policy from the keyboard in MuJoCo's viewer (`KeyCommands`), for
+    ``duration_s`` at most."""
+    from pgmt.render.viewer import view_episode
+
+    keys = KeyCommands()
+    env, policy, _, source = joystick_setup(state, db, keys, seed, terrain)
+    where = "flat" if terrain is None else f"{terrain[0]} L{terrain[1]}"
+    view_episode(env, FeedingPolicy(policy, env, source), round(duration_s / env.dt),
+                 f"joystick (arrows, , . space) | {where}", key_callback=keys.press)  # fmt: skip
 
 
 def _start_query(db, command) -> np.ndarray:
@@ -239,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m pgmt.joystick",
                                 description=__doc__.split("\n\n")[0])  # fmt: skip
     p.add_argument("checkpoint", help="a training checkpoint ('checkpoint=PATH' works too)")
-    p.add_argument("--commands", required=True, help="'T:VX,VY,WZ;...' or FILE.json")
+    p.add_argument("--commands", default=None, help="'T:VX,VY,WZ;...' or FILE.json")
     p.add_argument("--duration", type=float, default=None,
                    help="seconds (default: 4 s past the last command change)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
@@ -248,6 +313,9 @@ def main(argv: list[str] | None = None) -> int:
                         "the reference stays a flat-ground one, the policy sees the terrain)")  # fmt: skip
     p.add_argument("--db", default=None, help="a saved MatchDatabase (python -m pgmt.motion "
                    "match-db; default: built here from the motion set)")  # fmt: skip
+    p.add_argument("--viewer", action="store_true",
+                   help="drive it from the keyboard in MuJoCo's viewer (a desktop); --commands "
+                        "is then not needed")  # fmt: skip
     p.add_argument("--video", default=None, metavar="FILE.mp4",
                    help="also write the run as a video (extra video; MUJOCO_GL=egl headless)")  # fmt: skip
     p.add_argument("--motion", default=None,
@@ -258,14 +326,25 @@ def main(argv: list[str] | None = None) -> int:
     from pgmt.motion.matching import MatchDatabase
     from pgmt.play import PlayError, load_training_state, play_config
 
+    if args.commands is None and not args.viewer:
+        p.error("give --commands (a scripted route) or --viewer (the keyboard)")
     try:
-        script = CommandScript.parse(args.commands)
+        script = CommandScript.parse(args.commands) if args.commands else None
         state = load_training_state(Path(args.checkpoint.removeprefix("checkpoint=")))
         db = (MatchDatabase.load(args.db) if args.db
               else locomotion_database(play_config(state, 1, 0.0, args.motion).motion))  # fmt: skip
     except (ValueError, PlayError, ConfigError, MotionFormatError, OSError) as err:
         print(f"pgmt.joystick: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
+    if args.viewer:
+        from pgmt.render.gl import RenderUnavailable
+
+        try:
+            joystick_viewer(state, db, args.duration or 600.0, args.seed, args.terrain)
+        except RenderUnavailable as err:
+            print(f"pgmt.joystick: {err}", file=sys.stderr)
+            return 2
+        return 0
     duration = args.duration or script.times_s[-1] + 4.0
     from pgmt.render.gl import RenderUnavailable, check_offscreen
     from pgmt.render.video import VideoDependencyError, check_video

@@ -19,7 +19,7 @@ from pgmt.render.gl import RenderUnavailable, viewer_problem
 from pgmt.render.renderer import FollowCamera
 
 
-def _open(model: mujoco.MjModel, data: mujoco.MjData):
+def _open(model: mujoco.MjModel, data: mujoco.MjData, key_callback=None):
     problem = viewer_problem()
     if problem:
         raise RenderUnavailable(problem)
@@ -34,7 +34,8 @@ def _open(model: mujoco.MjModel, data: mujoco.MjData):
     import mujoco.viewer
 
     try:
-        return mujoco.viewer.launch_passive(model, data, show_left_ui=False, show_right_ui=False)
+        return mujoco.viewer.launch_passive(model, data, show_left_ui=False, show_right_ui=False,
+                                            key_callback=key_callback)  # fmt: skip
     except RuntimeError as err:  # macOS: the passive viewer needs the mjpython launcher
         if sys.platform == "darwin":
             raise RenderUnavailable(
@@ -50,14 +51,16 @@ def show_frames(
     fps: float,
     camera: FollowCamera | None = None,
     hold: bool = True,
+    key_callback=None,
 ) -> None:
     """Show ``frames`` of ``model`` (a `pgmt.render.scene.render_model`) at ``fps`` in real
     time; with ``hold`` the last frame stays until the window is closed. Closing the window
-    early stops (the frames' source is not read further)."""
+    early stops (the frames' source is not read further). ``key_callback(keycode)`` gets the
+    window's key presses."""
     data = mujoco.MjData(model)
     decorator = Decorator(model)
     camera = camera or FollowCamera()
-    handle = _open(model, data)
+    handle = _open(model, data, key_callback)
     with handle.lock():
         cam = handle.cam
         cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
@@ -95,9 +98,11 @@ def view_episode(
     fps: float | None = None,
     camera: FollowCamera | None = None,
     contact_force_threshold_n: float = 5.0,
+    key_callback=None,
 ) -> None:
     """Show env 0's episode (as `pgmt.render.episode.render_episodes` would write it) in the
-    viewer in real time, its outcome held until the window is closed."""
+    viewer in real time, its outcome held until the window is closed (``key_callback``: see
+    `show_frames`)."""
     from pgmt.render.episode import EpisodePlayer, ground_region, render_stride
     from pgmt.render.scene import render_model
 
@@ -114,4 +119,4 @@ def view_episode(
                 yield decor[0]
         yield player.final_decors()[0]
 
-    show_frames(model, decors(), fps, camera)
+    show_frames(model, decors(), fps, camera, key_callback=key_callback)
