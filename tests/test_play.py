@@ -87,6 +87,8 @@ def test_viewer_without_a_display_is_refused_before_any_work(monkeypatch, capsys
         ([str(STAGE2), "--start", "99"], "lasts"),
         ([str(STAGE2), "--motion", "/no/such/folder"], "check the dataset path"),
         ([str(STAGE2), "--size", "161x120"], "even width and height"),
+        ([str(STAGE2), "--commands", "1:0.5,0,0"], "start at 0"),
+        ([str(STAGE2), "--commands", "keys"], "add --viewer"),
     ],
 )
 def test_bad_requests_are_one_line(args, words, capsys, tmp_path):
@@ -124,3 +126,18 @@ def test_a_committed_stage2_checkpoint_plays_to_mp4_and_gif(tmp_path, monkeypatc
     assert total_ms == 20 * video.shape[0]  # the GIF lasts as long as the MP4
     low = video[:11, 60:].astype(int)
     assert np.abs(low[-1] - low[0]).mean() > 1.0  # the robot walks up the stairs
+
+
+@pytest.mark.slow
+def test_a_joystick_route_plays_to_mp4(tmp_path, monkeypatch, capsys):
+    """``--commands``: the motion-matched route instead of a clip, one video."""
+    import imageio.v3 as iio
+
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    out = tmp_path / "joy.mp4"
+    rc = main([str(STAGE2), "--commands", "0:0.6,0,0;0.1:0.6,0,0.4", "--duration", "0.2",
+               "--size", "160x120", "--out", str(out)])  # fmt: skip
+    text = capsys.readouterr()
+    assert rc == 0, text.err
+    assert "env 0: " in text.out and str(out) in text.out
+    assert iio.imread(out, index=None).shape[1:] == (120, 160, 3)

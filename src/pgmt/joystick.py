@@ -262,31 +262,31 @@ def joystick_setup(state: dict, db, script: CommandScript, seed: int, terrain):
     return env, load_eval_policy(state, env), stream, source
 
 
-def joystick_video(state: dict, db, script: CommandScript, duration_s: float, path: Path,
-                   seed: int = 0, terrain=None) -> list:  # fmt: skip
-    """The run of `run_joystick` as a video (`pgmt.render.episode.render_episodes`): the
-    route's reference is made in full first (the commands are scripted, so the policy sees
-    the same reference as in the paced run)."""
+def joystick_video(state: dict, db, script: CommandScript, duration_s: float, paths,
+                   seed: int = 0, terrain=None, **render) -> list:  # fmt: skip
+    """The run of `run_joystick` written to ``paths`` (one video, as `.mp4`/`.gif` files;
+    ``render``: `pgmt.render.episode.render_episodes`' options); returns its summaries."""
     from pgmt.render.episode import render_episodes
 
     env, policy, _, source = joystick_setup(state, db, script, seed, terrain)
-    steps = round(duration_s / env.dt)
-    source.fill(steps + 1 + LEAD_FRAMES)
     where = "flat" if terrain is None else f"{terrain[0]} L{terrain[1]}"
-    return render_episodes(env, policy, steps, [path],
-                           titles=[f"joystick | {where} | {state['stage']}"])  # fmt: skip
+    render.setdefault("titles", [f"joystick | {where} | {state['stage']}"])
+    return render_episodes(env, FeedingPolicy(policy, env, source), round(duration_s / env.dt),
+                           [list(paths)], **render)  # fmt: skip
 
 
-def joystick_viewer(state: dict, db, duration_s: float, seed: int = 0, terrain=None) -> None:
-    """Walk the policy from the keyboard in MuJoCo's viewer (`KeyCommands`), for
-    ``duration_s`` at most."""
+def joystick_viewer(state: dict, db, duration_s: float, seed: int = 0, terrain=None,
+                    script: CommandScript | None = None) -> None:  # fmt: skip
+    """Walk the policy in MuJoCo's viewer for ``duration_s`` at most: from the keyboard
+    (`KeyCommands`), or along ``script``."""
     from pgmt.render.viewer import view_episode
 
-    keys = KeyCommands()
-    env, policy, _, source = joystick_setup(state, db, keys, seed, terrain)
+    keys = KeyCommands() if script is None else None
+    env, policy, _, source = joystick_setup(state, db, script or keys, seed, terrain)
     where = "flat" if terrain is None else f"{terrain[0]} L{terrain[1]}"
+    how = "arrows, , . space" if keys else "scripted"
     view_episode(env, FeedingPolicy(policy, env, source), round(duration_s / env.dt),
-                 f"joystick (arrows, , . space) | {where}", key_callback=keys.press)  # fmt: skip
+                 f"joystick ({how}) | {where}", key_callback=keys.press if keys else None)  # fmt: skip
 
 
 def _start_query(db, command) -> np.ndarray:
@@ -356,7 +356,8 @@ def main(argv: list[str] | None = None) -> int:
         report = run_joystick(state, db, script, duration, args.seed, args.terrain)
         print(report.summary())
         if args.video:
-            joystick_video(state, db, script, duration, Path(args.video), args.seed, args.terrain)
+            joystick_video(state, db, script, duration, [Path(args.video)], args.seed,
+                           args.terrain)  # fmt: skip
             print(f"wrote {args.video}")
     except (ValueError, RenderUnavailable, VideoDependencyError) as err:
         print(f"pgmt.joystick: {err}", file=sys.stderr)

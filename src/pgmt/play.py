@@ -60,6 +60,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="seconds to play (default: the clip from --start, at most 10 s)",
     )
     p.add_argument("--start", type=float, default=0.0, help="start time in the clip (s)")
+    p.add_argument(
+        "--commands",
+        default=None,
+        metavar="T:VX,VY,WZ;...",
+        help="joystick instead of a clip (one env; --clip and --start unused): a scripted route "
+        "(or FILE.json; 'keys' with --viewer: the keyboard) walked by motion matching over the "
+        "motion set's locomotion clips (python -m pgmt.joystick)",
+    )
     p.add_argument("--envs", type=int, default=1, help="envs to run, one video each")
     p.add_argument(
         "--motion",
@@ -179,6 +187,8 @@ def play(args: argparse.Namespace) -> list:
     path = Path(args.checkpoint.removeprefix("checkpoint="))
     state = load_training_state(path)
     stage, iteration = state["stage"], state.get("iteration", "?")
+    if args.commands is not None:
+        return _play_joystick(args, state, path)
     try:
         motions = load_motions(play_config(state, args.envs, 0.0, args.motion))
     except (ConfigError, MotionFormatError) as err:
@@ -231,6 +241,43 @@ def play(args: argparse.Namespace) -> list:
     return render_episodes(env, policy, steps, outputs, titles=titles, width=width,
                            height=height, fps=args.fps, camera=camera,
                            contact_force_threshold_n=threshold)  # fmt: skip
+
+
+def _play_joystick(args: argparse.Namespace, state: dict, path: Path) -> list:
+    """``--commands``: the joystick's route (or the keyboard) instead of a clip."""
+    from pgmt.config import ConfigError
+    from pgmt.joystick import CommandScript, joystick_video, joystick_viewer, locomotion_database
+    from pgmt.motion.formats import MotionFormatError
+    from pgmt.render.gl import check_offscreen
+    from pgmt.render.video import check_video
+
+    keys = args.commands == "keys"
+    if keys and not args.viewer:
+        raise PlayError("--commands keys drives the robot from the keyboard: add --viewer")
+    try:
+        script = None if keys else CommandScript.parse(args.commands)
+        db = locomotion_database(play_config(state, 1, 0.0, args.motion).motion)
+    except (ValueError, ConfigError, MotionFormatError) as err:
+        raise PlayError(" ".join(str(err).split())) from None
+    duration = args.duration or (600.0 if keys else script.times_s[-1] + 4.0)
+    if args.viewer:
+        joystick_viewer(state, db, duration, args.seed, args.terrain, script)
+        return []
+    where = "floor" if args.terrain is None else f"{args.terrain[0]}L{args.terrain[1]}"
+    stem = f"joystick-{where}-seed{args.seed}-iter{state.get('iteration', '?')}"
+    outputs = _outputs(argparse.Namespace(**{**vars(args), "envs": 1}), run_dir_of(path), stem)[0]
+    try:  # before any work: a file that cannot be written, no GL context
+        for file in outputs:
+            check_video(file, args.fps or 50.0, args.size)
+    except ValueError as err:
+        raise PlayError(str(err)) from None
+    check_offscreen()
+    width, height = args.size
+    try:
+        return joystick_video(state, db, script, duration, outputs, args.seed, args.terrain,
+                              width=width, height=height, fps=args.fps)  # fmt: skip
+    except ValueError as err:  # a terrain without that family or level
+        raise PlayError(str(err)) from None
 
 
 def final_video(checkpoint: Path, seconds: float, out: Path) -> list:
