@@ -166,6 +166,9 @@ class MatchedSource:
 
 @dataclass
 class JoystickReport:
+    """A joystick run: how its reference and its robot followed the commands, and how the robot
+    tracked the reference."""
+
     tracking: object  # pgmt.stream.run.TrackingRecord
     reference_speed_err_mps: float
     """mean over the steps where the command has held 1 s of |the reference pelvis's mean
