@@ -128,6 +128,9 @@ def _mhca_inputs(m, lq, lk, rope, weighted):
 @pytest.mark.parametrize(("lq", "lk", "folds"), [(1, 7, True), (2, 10, True), (7, 7, False)])
 @pytest.mark.parametrize(("rope", "weighted"), [(False, False), (True, False), (True, True)])
 def test_mhca_matches_float64_reference(lq, lk, folds, rope, weighted):
+    """To float64 rounding; with RoPE to the float32 rounding of its cos/sin tables
+    (`rope_cos_sin` keeps them float32 by design: up to ~4e-8 here over 300 draws)."""
+    torch.manual_seed(100 * lq + lk + 7 * rope + 13 * weighted)  # any order of the tests
     m = MultiHeadCrossAttention(query_dim=6, kv_dim=5, embed_dim=8, num_heads=2).double()
     with torch.no_grad():
         m.kv_proj.bias.normal_()  # a key bias too, which the key fold drops
@@ -135,7 +138,7 @@ def test_mhca_matches_float64_reference(lq, lk, folds, rope, weighted):
     q, kv, kwargs, ref = _mhca_inputs(m, lq, lk, rope, weighted)
     got = m(q, kv, **kwargs)
     assert got.shape == (4, lq, 8)
-    assert torch.allclose(got, _mhca64(m, q, kv, **ref), atol=1e-10)
+    assert torch.allclose(got, _mhca64(m, q, kv, **ref), atol=1e-6 if rope else 1e-10)
 
 
 @pytest.mark.parametrize(("rope", "weighted"), [(False, False), (True, True), (False, True)])
