@@ -120,10 +120,16 @@ def test_a_route_on_a_terrain_tile(db):
     """``terrain=(family, level)``: the stage-2 env on that tile (the stage-1 policy reads no
     map), the robot spawned on it; an unknown level is refused by name."""
     from pgmt.play import load_training_state
+    from pgmt.terrain.config import FAMILIES
 
     state = load_training_state(STAGE1)
-    report = run_joystick(state, db, CommandScript.parse("0:0.6,0,0"), duration_s=1.0,
-                          terrain=("slopes", 0))  # fmt: skip
+    script = CommandScript.parse("0:0.6,0,0")
+    env, *_ = joystick_setup(state, db, script, 0, ("slopes", 3))
+    env.reset()
+    info = env.episode_info()  # the episode is on that tile
+    assert int(info["terrain_family"][0]) == FAMILIES.index("slopes")
+    assert int(info["terrain_level"][0]) == 3 and env.elevation is not None
+    report = run_joystick(state, db, script, duration_s=1.0, terrain=("slopes", 0))
     assert report.tracking.steps == 50 and not report.tracking.fell
     with pytest.raises(ValueError, match="levels 0..9"):
         run_joystick(state, db, CommandScript.parse("0:0.6,0,0"), 1.0, terrain=("stairs", 12))

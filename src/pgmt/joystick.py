@@ -129,19 +129,6 @@ class FeedingPolicy:
         return self.policy(td)
 
 
-def locomotion_database(motions_cfg, tag: str = "locomotion"):
-    """The `MatchDatabase` of a motion set's clips tagged ``tag``."""
-    from pgmt.motion.library import load_dataset
-    from pgmt.motion.matching import MatchDatabase
-    from pgmt.motion.process import g1_info
-
-    chosen = [c for c in load_dataset(motions_cfg) if c.tag == tag]  # (tag rules applied)
-    if not chosen:
-        raise ValueError(f"the motion set {motions_cfg.dataset!r} has no clip tagged {tag!r}: "
-                         "motion matching needs locomotion clips")  # fmt: skip
-    return MatchDatabase.build(chosen, g1_info().feet_ids)
-
-
 class MatchedSource:
     """Feeds a `StreamSource` with motion-matched frames, `LEAD_FRAMES` ahead of the env."""
 
@@ -196,11 +183,10 @@ class JoystickReport:
 def _planar_velocity(quat_w: torch.Tensor, vel_w: torch.Tensor) -> tuple[np.ndarray, float]:
     """``(vx, vy)`` of ``vel_w [3]`` in the heading frame of ``quat_w [4]``, and that heading."""
     from pgmt import quat_np as rot
+    from pgmt.motion.matching import heading_frame
 
     yaw = float(rot.yaw_from_quat(quat_w.double().numpy()))
-    c, s = math.cos(yaw), math.sin(yaw)
-    v = vel_w.double().numpy()
-    return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]]), yaw
+    return heading_frame(np.asarray(yaw), vel_w.double().numpy()[:2]), yaw
 
 
 def run_joystick(state: dict, db, script: CommandScript, duration_s: float, seed: int = 0,
@@ -335,7 +321,7 @@ def main(argv: list[str] | None = None) -> int:
         script = CommandScript.parse(args.commands) if args.commands else None
         state = load_training_state(Path(args.checkpoint.removeprefix("checkpoint=")))
         db = (MatchDatabase.load(args.db) if args.db
-              else locomotion_database(play_config(state, 1, 0.0, args.motion).motion))  # fmt: skip
+              else MatchDatabase.from_config(play_config(state, 1, 0.0, args.motion).motion))  # fmt: skip
     except (ValueError, PlayError, ConfigError, MotionFormatError, OSError) as err:
         print(f"pgmt.joystick: {' '.join(str(err).split())}", file=sys.stderr)
         return 2

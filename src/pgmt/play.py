@@ -246,8 +246,9 @@ def play(args: argparse.Namespace) -> list:
 def _play_joystick(args: argparse.Namespace, state: dict, path: Path) -> list:
     """``--commands``: the joystick's route (or the keyboard) instead of a clip."""
     from pgmt.config import ConfigError
-    from pgmt.joystick import CommandScript, joystick_video, joystick_viewer, locomotion_database
+    from pgmt.joystick import CommandScript, joystick_video, joystick_viewer
     from pgmt.motion.formats import MotionFormatError
+    from pgmt.motion.matching import MatchDatabase
     from pgmt.render.gl import check_offscreen
     from pgmt.render.video import check_video
 
@@ -256,7 +257,7 @@ def _play_joystick(args: argparse.Namespace, state: dict, path: Path) -> list:
         raise PlayError("--commands keys drives the robot from the keyboard: add --viewer")
     try:
         script = None if keys else CommandScript.parse(args.commands)
-        db = locomotion_database(play_config(state, 1, 0.0, args.motion).motion)
+        db = MatchDatabase.from_config(play_config(state, 1, 0.0, args.motion).motion)
     except (ValueError, ConfigError, MotionFormatError) as err:
         raise PlayError(" ".join(str(err).split())) from None
     duration = args.duration or (600.0 if keys else script.times_s[-1] + 4.0)

@@ -8,7 +8,7 @@ with `PendingSpecs`. Either way the same per-episode arithmetic runs on a select
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import torch
 from torch import Tensor
@@ -50,7 +50,7 @@ class EpisodeSpec:
 class PendingSpecs:
     """The pending spec of every env's next episode, consumed at that env's next reset."""
 
-    FIELDS = ("clip", "frame", "seed", "level", "col")
+    FIELDS = tuple(f.name for f in fields(EpisodeSpec))
 
     def __init__(self, num_envs: int, device: torch.device) -> None:
         # one [N, 5] table (columns FIELDS): one write and one read per reset, whatever the fields

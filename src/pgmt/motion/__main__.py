@@ -280,20 +280,14 @@ def _replay_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_match_db(args: argparse.Namespace) -> int:
-    from pgmt.motion.library import load_dataset
     from pgmt.motion.matching import MatchDatabase
-    from pgmt.motion.process import g1_info
 
     cfg = replace(_config(args), dataset=list(args.paths))
     try:
-        clips = [c for c in load_dataset(cfg) if c.tag == args.from_tag]
-        if not clips:
-            raise MotionFormatError(f"no clip of {args.paths} is tagged {args.from_tag!r} (give "
-                                    "--from-tag, or --tag to tag every clip)")  # fmt: skip
-        db = MatchDatabase.build(clips, g1_info().feet_ids)
+        db = MatchDatabase.from_config(cfg, args.from_tag)
         out = db.save(args.out)
     except (MotionFormatError, ValueError, OSError) as err:
-        print(f"match-db: {err}", file=sys.stderr)
+        print(f"match-db: {err} (give --from-tag, or --tag to tag every clip)", file=sys.stderr)
         return 2
     print(f"{out}: {db.num_candidates} candidate frames of {len(db.clip_names)} clips "
           f"({', '.join(db.clip_names[:6])}{', ...' if len(db.clip_names) > 6 else ''})")

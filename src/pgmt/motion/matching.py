@@ -33,7 +33,7 @@ GROUPS = {"path": slice(0, 6), "facing": slice(6, 12), "feet": slice(12, 24), "r
 NUM_FEATURES = 27
 
 
-def _heading_frame(yaw: np.ndarray, v: np.ndarray) -> np.ndarray:
+def heading_frame(yaw: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``v [..., 2 or 3]`` world vectors in the heading frame of ``yaw [...]`` (xy turned)."""
     c, s = np.cos(yaw), np.sin(yaw)
     out = np.array(v, dtype=np.float64, copy=True)
@@ -52,16 +52,16 @@ def clip_features(clip, feet_ids: Sequence[int]) -> np.ndarray:
     f = np.arange(t)
     out = np.empty((t, NUM_FEATURES))
     for i, o in enumerate(PATH_OFFSETS):
-        out[:, 2 * i : 2 * i + 2] = _heading_frame(yaw[f], root[f + o, :2] - root[f, :2])
+        out[:, 2 * i : 2 * i + 2] = heading_frame(yaw[f], root[f + o, :2] - root[f, :2])
         turn = yaw[f + o] - yaw[f]
         out[:, 6 + 2 * i] = np.cos(turn)
         out[:, 7 + 2 * i] = np.sin(turn)
     feet = list(feet_ids)
     rel = clip.body_pos_w[f][:, feet].astype(np.float64) - root[f, None]  # [t, 2, 3]
     vel = clip.body_lin_vel_w[f][:, feet].astype(np.float64)
-    out[:, 12:18] = _heading_frame(yaw[f, None], rel).reshape(t, 6)
-    out[:, 18:24] = _heading_frame(yaw[f, None], vel).reshape(t, 6)
-    out[:, 24:27] = _heading_frame(yaw[f], clip.body_lin_vel_w[f, 0].astype(np.float64))
+    out[:, 12:18] = heading_frame(yaw[f, None], rel).reshape(t, 6)
+    out[:, 18:24] = heading_frame(yaw[f, None], vel).reshape(t, 6)
+    out[:, 24:27] = heading_frame(yaw[f], clip.body_lin_vel_w[f, 0].astype(np.float64))
     return out
 
 
@@ -122,6 +122,19 @@ class MatchDatabase:
             root_pos_w=cat("body_pos_w")[:, 0], root_quat_w=cat("body_quat_w")[:, 0],
             joint_pos=cat("joint_pos"),
         )  # fmt: skip
+
+    @classmethod
+    def from_config(cls, cfg, tag: str = "locomotion") -> MatchDatabase:
+        """Of the clips of motion config ``cfg`` (tag rules applied) tagged ``tag``."""
+        from pgmt.motion.formats import MotionFormatError
+        from pgmt.motion.library import load_dataset
+        from pgmt.motion.process import g1_info
+
+        clips = [c for c in load_dataset(cfg) if c.tag == tag]
+        if not clips:
+            raise MotionFormatError(f"no clip of the motion set {cfg.dataset!r} is tagged "
+                                    f"{tag!r}: motion matching needs locomotion clips")  # fmt: skip
+        return cls.build(clips, g1_info().feet_ids)
 
     @property
     def num_candidates(self) -> int:
@@ -224,7 +237,7 @@ class MotionMatcher:
         prev = nxt - 1
         yaw_prev = float(rot.yaw_from_quat(db.root_quat_w[prev]))
         yaw_next = float(rot.yaw_from_quat(db.root_quat_w[nxt]))
-        step_h = _heading_frame(np.asarray(yaw_prev),
+        step_h = heading_frame(np.asarray(yaw_prev),
                                 db.root_pos_w[nxt, :2] - db.root_pos_w[prev, :2])  # fmt: skip
         c, s = math.cos(self.heading), math.sin(self.heading)
         self.pos_xy = self.pos_xy + np.array([c * step_h[0] - s * step_h[1],

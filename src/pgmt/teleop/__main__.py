@@ -8,13 +8,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from pgmt.teleop.send import _address
+from pgmt.teleop.send import address_arg
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m pgmt.teleop", description=__doc__.split(":")[0])
     p.add_argument("checkpoint", help="a training checkpoint ('checkpoint=PATH' works too)")
-    p.add_argument("--listen", type=_address, default=("127.0.0.1", 9870), metavar="HOST:PORT",
+    p.add_argument("--listen", type=address_arg, default=("127.0.0.1", 9870), metavar="HOST:PORT",
                    help="where the sender connects (default 127.0.0.1:9870)")  # fmt: skip
     p.add_argument("--latency", type=float, default=0.1,
                    help="seconds of frames buffered before the first step: the jitter the "

@@ -59,7 +59,7 @@ def replay(
     return sent
 
 
-def _address(text: str) -> tuple[str, int]:
+def address_arg(text: str) -> tuple[str, int]:
     host, sep, port = text.rpartition(":")
     if not sep or not port.isdigit():
         raise argparse.ArgumentTypeError(f"{text!r}: give HOST:PORT, e.g. 127.0.0.1:9870")
@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m pgmt.teleop.send",
                                 description=__doc__.split("\n\n")[0])  # fmt: skip
     p.add_argument("clip", help="a clip file (LAFAN1-G1 CSV or a pgmt/BeyondMimic npz)")
-    p.add_argument("--to", type=_address, required=True, metavar="HOST:PORT")
+    p.add_argument("--to", type=address_arg, required=True, metavar="HOST:PORT")
     p.add_argument("--rate", type=float, default=None, help="rows per second (default: the file's)")
     p.add_argument("--speed", type=float, default=1.0, help="1: real time; 0: no pacing")
     p.add_argument("--drop", type=float, default=0.0, help="share of rows not sent")
