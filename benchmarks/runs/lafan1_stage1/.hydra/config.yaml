@@ -371,19 +371,18 @@ model:
   - 512
   - 256
   - 128
-  critic_hidden_dims:
-  - 512
-  - 256
-  - 128
   init_std: 1.0
-  critic_type: split
   reward_groups:
   - upper
   - lower
   - aux
-  perception: false
+  stage: pretrain
+  terrain_gate:
+    mode: scheduled
+    open_iterations: 200
+    init: 0.0
   terrain:
-    encoder: glimpse
+    _target_: pgmt.models.terrain.GlimpseTerrainEncoder
     num_glimpses: 4
     max_offset_m: 0.8
     crop_size: 5
@@ -393,21 +392,13 @@ model:
     - 128
     token_hidden_dims:
     - 64
-    fixed_locations_m:
-    - - 0.2
-      - 0.2
-    - - 0.2
-      - -0.2
-    - - -0.2
-      - 0.2
-    - - -0.2
-      - -0.2
-    cnn_channels:
-    - 16
-    - 32
-    gate: scheduled
-    gate_open_iterations: 200
-    gate_init: 0.0
+  critic:
+    _target_: pgmt.models.heads.CriticHead
+    critic_type: split
+    hidden_dims:
+    - 512
+    - 256
+    - 128
 ppo:
   gamma: 0.99
   lmbda: 0.95
@@ -433,7 +424,7 @@ trainer:
   max_iterations: 30000
   seed: 0
   stage: pretrain
-  time_budget_s: 415
+  time_budget_s: 420
   compact_rollout: true
   normalize_observations: true
   normalize_keys: null

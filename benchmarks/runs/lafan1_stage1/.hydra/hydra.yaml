@@ -114,18 +114,17 @@ hydra:
     - hydra.mode=RUN
     task:
     - device=cuda
-    - stage=pretrain
     - trainer.loggers=[jsonl]
     - trainer.progress_bar=false
     - trainer.save_every=25
-    - trainer.time_budget_s=415
+    - trainer.time_budget_s=420
     - motion=lafan1
     - cache_dir=.gpudata/cache
     - matmul_precision=high
   job:
     name: run
     chdir: false
-    override_dirname: cache_dir=.gpudata/cache,device=cuda,matmul_precision=high,motion=lafan1,stage=pretrain,trainer.loggers=[jsonl],trainer.progress_bar=false,trainer.save_every=25,trainer.time_budget_s=415
+    override_dirname: cache_dir=.gpudata/cache,device=cuda,matmul_precision=high,motion=lafan1,trainer.loggers=[jsonl],trainer.progress_bar=false,trainer.save_every=25,trainer.time_budget_s=420
     id: ???
     num: ???
     config_name: config
@@ -154,6 +153,8 @@ hydra:
     choices:
       train: default
       motion: lafan1
+      model/critic: split
+      model/terrain: glimpse
       hydra/env: default
       hydra/callbacks: null
       hydra/job_logging: default

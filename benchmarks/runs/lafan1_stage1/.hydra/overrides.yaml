@@ -1,9 +1,8 @@
 - device=cuda
-- stage=pretrain
 - trainer.loggers=[jsonl]
 - trainer.progress_bar=false
 - trainer.save_every=25
-- trainer.time_budget_s=415
+- trainer.time_budget_s=420
 - motion=lafan1
 - cache_dir=.gpudata/cache
 - matmul_precision=high
