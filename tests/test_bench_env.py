@@ -103,3 +103,26 @@ def test_profile_sees_the_kernels_on_cuda():
     assert summary["kernels_per_step"] >= 3.0
     assert 0 < summary["device_busy_ms_per_step"] <= summary["wall_ms_per_step"] * 1.05
     assert 0 < summary["device_busy_fraction"] <= 1.05
+
+
+def test_compiled_summary_counts_graphs_breaks_and_kernels():
+    def f(x):
+        return (x.sin() * 2).cos()
+
+    def broken(x):
+        y = x + 1
+        torch._dynamo.graph_break()
+        return y * 3
+
+    before = bench_env.compiled_summary()
+    x = torch.ones(8)
+    torch.compile(f, backend="inductor")(x)
+    one = bench_env.compiled_summary()
+    assert one["graphs"] == before["graphs"] + 1
+    assert one["graph_breaks"] == before["graph_breaks"]
+    assert one["kernels"] == before["kernels"] + 1  # sin, mul and cos fused into one
+    torch.compile(broken, backend="eager")(x)
+    two = bench_env.compiled_summary()
+    assert two["graph_breaks"] == one["graph_breaks"] + 1
+    assert two["graphs"] == one["graphs"] + 2  # the two halves around the break
+    assert two["kernels"] == one["kernels"]  # the eager backend generates none

@@ -84,6 +84,33 @@ def test_sync_free_env_counts_its_segments(capsys):
     assert text.count("| `") == 3
 
 
+def test_compiled_env_counts_its_parts_eagerly_under_their_labels():
+    from torch._dynamo.utils import counters
+
+    motions = bench_env.bench_motions("synthetic", "cpu")
+    eager, _ = bench_env.build_env_and_raw("pretrain", 4, "mujoco", "cpu", motions)
+    compiled, _ = bench_env.build_env_and_raw("pretrain", 4, "mujoco", "cpu", motions,
+                                              compile_=True)  # fmt: skip
+    for env in (eager, compiled):
+        env.sync_free = True
+    graphs = counters["stats"]["unique_graphs"]
+    plain = count_env_ops(eager, steps=2)
+    parts = count_env_ops(compiled, steps=2)
+    assert counters["stats"]["unique_graphs"] == graphs  # nothing was compiled for the count
+    assert compiled._compiled is None  # restored
+    inside = {k: v for k, v in parts["by_segment"].items() if k.startswith("compiled:")}
+    assert set(inside) == {f"compiled:{n}" for n in compiled._part_functions()}
+    assert not any(k.startswith("compiled:") for k in plain["by_segment"])
+    # the same step's ops, sorted otherwise: the compiled path splits `pre` and reads the sim
+    # into one `Readouts` per part, a few ops apart from the eager path
+    assert parts["ops_per_step"] == pytest.approx(plain["ops_per_step"], rel=0.05)
+    outside = parts["ops_per_step"] - sum(inside.values())
+    assert 0 < outside < 0.2 * parts["ops_per_step"]
+    assert sum(parts["by_source_outside_compiled"].values()) == pytest.approx(outside)
+    assert "by_source_outside_compiled" not in plain
+    assert "| issued outside the compiled parts |" in format_op_count(parts)
+
+
 def test_env_bench_count_ops_option(capsys):
     args = ["--worlds", "4", "--steps", "2", "--repeats", "1", "--warmup", "1"]
     parser = _parser()
@@ -93,8 +120,6 @@ def test_env_bench_count_ops_option(capsys):
     assert "torch ops of the env step" in out and "| post/start_episodes |" in out
     with pytest.raises(SystemExit, match="--no-cuda-graphs"):
         bench_env.run(parser.parse_args([*args, "--count-ops", "2", "--device", "cuda"]))
-    with pytest.raises(SystemExit, match="drop --compile"):
-        bench_env.run(parser.parse_args([*args, "--count-ops", "2", "--compile"]))
     with pytest.raises(SystemExit, match="--count-ops=-1"):
         bench_env.run(parser.parse_args([*args, "--count-ops", "-1"]))
 

@@ -14,7 +14,9 @@ its own worlds' states.
 ``--profile STEPS`` adds `pgmt.bench.profile`'s summary of that many env steps (on CUDA: device
 busy time against wall time, and the kernels that take it). ``--count-ops STEPS`` adds
 `pgmt.bench.opcount`'s count of the torch ops a step dispatches; with ``--sync-free`` the CPU
-env takes the CUDA path, so the count is the CUDA step's without a GPU.
+env takes the CUDA path, so the count is the CUDA step's without a GPU; with ``--compile`` the
+compiled parts are counted eagerly under ``compiled:`` labels, and the rest is what the compiled
+step still launches op by op.
 By default both sides run single-threaded (``--nthread 1``, one torch thread), so CPU time and
 wall time measure the same work; ``--nthread 0`` uses every core for the physics.
 """
@@ -271,6 +273,8 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
     profiled = {}
     if args.profile:
         profiled["profile"] = profile_env(env, args.profile, args.trace)
+    if args.compile:
+        profiled["compiled"] = compiled_summary()
     if args.count_ops:
         from pgmt.bench.opcount import count_env_ops
 
@@ -309,6 +313,17 @@ def measure(args: argparse.Namespace) -> dict[str, object]:
     }
 
 
+def compiled_summary() -> dict[str, int]:
+    """What ``torch.compile`` made of the process's compiled code so far: graphs, graph
+    breaks, and the kernels inductor generated for them (triton on a card, C++ on the CPU)."""
+    import torch._inductor.metrics
+    from torch._dynamo.utils import counters
+
+    return {"graphs": counters["stats"]["unique_graphs"],
+            "graph_breaks": sum(counters["graph_break"].values()),
+            "kernels": torch._inductor.metrics.generated_kernel_count}  # fmt: skip
+
+
 def zero_action_stepper(env):
     """Resets every env; returns ``step()``, one ``step_and_maybe_reset`` with zero actions."""
     carry = {"td": env.reset()}
@@ -340,9 +355,6 @@ def run(args: argparse.Namespace) -> int:
     if args.count_ops and args.device == "cuda" and args.cuda_graphs:
         raise SystemExit("--count-ops counts dispatched ops, and CUDA graph replays dispatch "
                          "none: add --no-cuda-graphs")  # fmt: skip
-    if args.count_ops and args.compile:
-        raise SystemExit("--count-ops counts eager ops; under its dispatch mode the compiled "
-                         "parts run eagerly, so the count would not be theirs: drop --compile")  # fmt: skip
     result = measure(args)
     if args.json:
         print(json.dumps(result))

@@ -35,6 +35,7 @@ ENV_SEGMENTS = (
     ("observe/finish_episodes", "_finish_episodes"),
 )  # fmt: skip
 SIM_SEGMENTS = (("sim.step", "step"), ("sim.reset", "reset"))
+COMPILED = "compiled:"  # the label prefix of `env.compile`'s parts, counted eagerly
 
 
 class OpCounter(TorchDispatchMode):
@@ -64,23 +65,24 @@ class OpCounter(TorchDispatchMode):
             frame = frame.f_back
         return "?"
 
+    def label_call(self, label: str, fn: Callable) -> Callable:
+        """``fn`` with the ops it dispatches labelled ``label``."""
+
+        def run(*args, **kwargs):
+            outer, self.segment = self.segment, label
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.segment = outer
+
+        return run
+
     @contextlib.contextmanager
     def labelled(self, obj: object, methods: tuple[tuple[str, str], ...]) -> Iterator[None]:
         """Label the ops of ``obj``'s methods (``(label, method name)``) while inside."""
-
-        def wrap(label: str, method: Callable) -> Callable:
-            def run(*args, **kwargs):
-                outer, self.segment = self.segment, label
-                try:
-                    return method(*args, **kwargs)
-                finally:
-                    self.segment = outer
-
-            return run
-
         present = [(label, name) for label, name in methods if hasattr(obj, name)]
         for label, name in present:  # instance attributes shadow the methods
-            setattr(obj, name, wrap(label, getattr(obj, name)))
+            setattr(obj, name, self.label_call(label, getattr(obj, name)))
         try:
             yield
         finally:
@@ -98,35 +100,57 @@ def count_ops(step: Callable[[], None], steps: int, counter: OpCounter) -> dict[
             step()
     by_segment: Counter[str] = Counter()
     by_source: Counter[str] = Counter()
+    outside: Counter[str] = Counter()  # sources of the ops outside `compiled:` labels
     for (segment, source), n in counter.counts.items():
         by_segment[segment] += n
         by_source[source] += n
-    return {
+        if not segment.startswith(COMPILED):
+            outside[source] += n
+    summary = {
         "steps": steps,
         "ops_per_step": sum(by_segment.values()) / steps,
         "by_segment": {k: v / steps for k, v in by_segment.most_common()},
         "by_source": {k: v / steps for k, v in by_source.most_common()},
     }
+    if any(k.startswith(COMPILED) for k in by_segment):
+        summary["by_source_outside_compiled"] = {k: v / steps for k, v in outside.most_common()}
+    return summary
 
 
 def count_env_ops(env, steps: int) -> dict[str, object]:
     """`count_ops` over ``steps`` env steps (`pgmt.bench.env.zero_action_stepper`, after one
-    uncounted step), the sync-free path's segments and the sim's step and reset labelled."""
+    uncounted step), the sync-free path's segments and the sim's step and reset labelled.
+
+    With ``env.cfg.compile`` the parts it compiles run eagerly for the count, each labelled
+    ``compiled:NAME``: the ops under the other labels are those the compiled step still
+    launches one by one. (Compiled kernels dispatch no aten op, so they cannot be counted.)"""
     from pgmt.bench.env import zero_action_stepper
 
-    step = zero_action_stepper(env)
-    step()  # anything lazy (compilation, capture) happens before the count
     counter = OpCounter()
-    with counter.labelled(env, ENV_SEGMENTS), counter.labelled(env.sim, SIM_SEGMENTS):
-        return count_ops(step, steps, counter)
+    compiled = env._compiled
+    if env.cfg.compile:
+        env._compiled = {name: counter.label_call(f"{COMPILED}{name}", f)
+                         for name, f in env._part_functions().items()}  # fmt: skip
+    try:
+        step = zero_action_stepper(env)
+        step()  # anything lazy (compilation, capture) happens before the count
+        with counter.labelled(env, ENV_SEGMENTS), counter.labelled(env.sim, SIM_SEGMENTS):
+            return count_ops(step, steps, counter)
+    finally:
+        env._compiled = compiled
 
 
 def format_op_count(summary: dict[str, object], top: int = 15) -> str:
-    """The totals, the segments and the ``top`` sources as Markdown tables."""
+    """The totals, the segments and the ``top`` sources (and those outside the compiled
+    parts, where counted) as Markdown tables."""
     lines = [f"ops per step: {summary['ops_per_step']:,.1f} (over {summary['steps']} steps)", ""]
     lines += ["| segment | ops/step |", "|---|---|"]
     lines += [f"| {k} | {v:,.1f} |" for k, v in summary["by_segment"].items()]
     lines += ["", "| issued by | ops/step |", "|---|---|"]
     sources = list(summary["by_source"].items())[:top]
     lines += [f"| `{k}` | {v:,.1f} |" for k, v in sources]
+    if "by_source_outside_compiled" in summary:
+        lines += ["", "| issued outside the compiled parts | ops/step |", "|---|---|"]
+        sources = list(summary["by_source_outside_compiled"].items())[:top]
+        lines += [f"| `{k}` | {v:,.1f} |" for k, v in sources]
     return "\n".join(lines) + "\n"

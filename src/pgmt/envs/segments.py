@@ -41,19 +41,20 @@ class SegmentedStepMixin:
         """What the compiled "observe" part computes: state read and observations."""
         return self._observations(self._read_state(sim=sim), reset_mask, sim=sim)
 
+    def _part_functions(self) -> dict:
+        """The functions ``env.compile`` compiles, by part name: `_post_physics` and
+        `_observations` with their state read, and on the mask path (one shape) the actuator
+        delay and push draws, the record of finished episodes, the episode start and finish.
+        The simulator's own work and the generator draws stay outside."""
+        return {"pre": self._pre_traced, "post": self._post_traced,
+                "record": self._record_from_uniforms, "start": self._start_from_uniforms,
+                "finish": self._finish_from, "observe": self._observe_traced}  # fmt: skip
+
     def _compile_parts(self) -> dict:
-        """``torch.compile`` (inductor, static shapes) of `_post_physics` and `_observations`
-        with their state read, and on the mask path (one shape) of the actuator delay and push
-        draws, the record of finished episodes, the episode start and finish. The simulator's
-        own work and the generator draws stay outside. Inductor's own CUDA graphs stay off: the
-        env captures the compiled kernels in its segment graphs."""
+        """``torch.compile`` (inductor, static shapes) of each of `_part_functions`. Inductor's
+        own CUDA graphs stay off: the env captures the compiled kernels in its segment graphs."""
         opts = dict(backend="inductor", dynamic=False, options={"triton.cudagraphs": False})
-        return {"pre": torch.compile(self._pre_traced, **opts),
-                "post": torch.compile(self._post_traced, **opts),
-                "record": torch.compile(self._record_from_uniforms, **opts),
-                "start": torch.compile(self._start_from_uniforms, **opts),
-                "finish": torch.compile(self._finish_from, **opts),
-                "observe": torch.compile(self._observe_traced, **opts)}  # fmt: skip
+        return {name: torch.compile(f, **opts) for name, f in self._part_functions().items()}
 
     def _compiled_part(self, name: str):
         if self._compiled is None:  # compiled lazily: the first call traces and compiles
