@@ -4,8 +4,8 @@
 #   TESTS=all BENCH="env" TRAIN_S=240 bash benchmarks/device/call.sh
 # TESTS: gpu-marked tests (`all`: every one under tests/, or test files; beside the training
 # when TRAIN_S is set).
-# BENCH: benchmarks (env, env-eager, env-compile, env-profile, policy, memory, scale-flat,
-# scale-terrain); MEMORY_ARGS: `bench memory` options;
+# BENCH: benchmarks (env, env-eager, env-compile, env-profile, env-compile-profile, policy,
+# memory, scale-flat, scale-terrain); MEMORY_ARGS: `bench memory` options;
 # SCALE_ARGS: extra `bench scale` options (e.g. "--worlds 8192"); SCALE_TIMEOUT: its limit
 # (default 400 s; a fresh machine's first row compiles warp's and inductor's kernels).
 # TRAIN_S > 0 trains for that many seconds, resuming RUN when it holds a checkpoint; STAGE and
@@ -13,6 +13,10 @@
 # "python -m torch.distributed.run --standalone --nproc_per_node=1"); END: see the training below.
 # DATA (optional): a .tar.xz of motion clips unpacked into /tmp/pgmt-data once per machine;
 # PGMT_LAFAN1_DIR then points at its lafan1_g1/ folder (for EXTRA="motion=lafan1").
+# EVAL (optional): a checkpoint evaluated on the card on the whole matched protocol (`task=eval`,
+# after the benchmarks, before the tests and the training), with EVAL_EXTRA's overrides (e.g.
+# "motion=lafan1 cache_dir=.gpudata/cache eval.batch_size=9600"); its result comes back as
+# $OUT/eval_result.json. EVAL_TIMEOUT: its limit (default 400 s).
 # BEFORE_SRC (optional): another checkout's src/ (an ignored folder carried along) that the
 # env-before benchmark runs, for a before/after comparison on the same card.
 # Results go under $OUT (at most 8 files). RUN (default benchmarks/runs/stage1) is a tracked
@@ -42,11 +46,13 @@ for b in ${BENCH:-}; do
            PYTHONPATH=$PWD/.devkit/site:$src timeout 200 python -m pgmt.bench env --device cuda \
              --backend mjwarp --worlds $n --stage $stage --steps 50 --repeats 3 --json $flag
          done; done > "$OUT/bench_$b.jsonl" 2>&1; grep '^{' "$OUT/bench_$b.jsonl" | cut -c1-600 ;;
-    env-profile) n=${BENCH_WORLDS:-8192}; n=${n##* }  # the largest N only
+    env-profile|env-compile-profile) n=${BENCH_WORLDS:-8192}; n=${n##* }  # the largest N only
+         flag=""; [ $b = env-compile-profile ] && flag=--compile
+         trace="$OUT/${b%-profile}_trace.json"  # env_trace.json, env-compile_trace.json
          timeout 200 python -m pgmt.bench env --device cuda --backend mjwarp \
-           --worlds $n --steps 50 --repeats 3 --profile 20 \
-           --trace "$OUT/env_trace.json" > "$OUT/bench_env-profile.txt" 2>&1
-         gzip "$OUT/env_trace.json"; tail -25 "$OUT/bench_env-profile.txt" ;;
+           --worlds $n --steps 50 --repeats 3 --profile 20 $flag \
+           --trace "$trace" > "$OUT/bench_$b.txt" 2>&1
+         gzip "$trace"; tail -25 "$OUT/bench_$b.txt" ;;
     policy) # acting on 15,360 envs (forward column), then one PPO minibatch at 15,360 envs
          for extra in "--batch 15360" "--batch 92160" "--batch 92160 --matmul-precision high" \
                       "--batch 92160 --compile"; do
@@ -58,6 +64,12 @@ for b in ${BENCH:-}; do
                --out "$OUT/bench_${b}.md" > "$OUT/bench_${b}.log" 2>&1; tail -30 "$OUT/bench_${b}.log" ;;
   esac
 done
+if [ -n "${EVAL:-}" ]; then
+  timeout ${EVAL_TIMEOUT:-400} python -m pgmt.run task=eval device=cuda checkpoint=$EVAL \
+    hydra.run.dir=/tmp/pgmt-eval ${EVAL_EXTRA:-} > "$OUT/eval.log" 2>&1
+  echo "eval rc=$?"; tail -4 "$OUT/eval.log"
+  cp /tmp/pgmt-eval/eval_result.json "$OUT/" 2>/dev/null || echo "eval: no result"
+fi
 # the tests run beside the training when there is one (the card has room for both; the time
 # they spend compiling is then not lost to the run), after the benchmarks so no timing shares it
 if [ -n "${TESTS:-}" ]; then
