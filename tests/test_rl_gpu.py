@@ -62,3 +62,23 @@ def test_phase_clock_charges_queued_kernels_to_the_phase_that_queued_them():
     clock.mark("nothing")  # the host is here long before the device is
     seconds = clock.seconds()
     assert seconds["queue"] > 100 * seconds["nothing"] and seconds["queue"] > 1e-3
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_release_cache_empties_torchs_cache_once_an_iteration(tmp_path, monkeypatch):
+    calls = []
+    real = torch.cuda.empty_cache
+
+    def counted():
+        calls.append(1)
+        real()
+
+    monkeypatch.setattr(torch.cuda, "empty_cache", counted)
+    for release, expected in ((False, 0), (True, 3)):
+        calls.clear()
+        trainer = _cuda_trainer(tmp_path / str(release), 256, max_iterations=3,
+                                release_cache=release)  # fmt: skip
+        for _ in range(3):
+            trainer.iterate()
+        assert len(calls) == expected, (release, calls)

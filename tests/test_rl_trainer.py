@@ -363,3 +363,13 @@ def test_run_info_leaves_out_the_run_folders_own_files(tmp_path):
     outside = write_run_info(tmp_path / "out", {}, seed=0, repo_dir=repo)
     full = (outside / "git.diff").read_text()
     assert "+a = 2" in full and "metrics.jsonl" in full
+
+
+def test_release_cache_touches_no_cuda_on_the_cpu(tmp_path, monkeypatch):
+    def refuse():
+        raise AssertionError("torch.cuda.empty_cache called on a CPU run")
+
+    monkeypatch.setattr(torch.cuda, "empty_cache", refuse)
+    a = _trainer(tmp_path / "plain").iterate()  # each trainer seeds torch when built
+    b = _trainer(tmp_path / "released", release_cache=True).iterate()
+    assert a["ppo/surrogate_loss"] == b["ppo/surrogate_loss"]  # the same computation

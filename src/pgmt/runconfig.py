@@ -271,6 +271,7 @@ EXECUTION_KEYS: tuple[str, ...] = (
     "trainer.seed", "trainer.stage", "trainer.max_iterations",
     # the same computation to float rounding: CUDA graphs, compilation, micro-batches
     "env.cuda_graphs", "env.compile", "trainer.compile_model", "ppo.micro_batches",
+    "trainer.release_cache",
     # logging, checkpoint cadence, one call's budget
     "trainer.time_budget_s", "trainer.save_every", "trainer.plot_every", "trainer.progress_bar",
     "trainer.loggers", "trainer.wandb_project", "trainer.wandb_entity", "trainer.wandb_tags",

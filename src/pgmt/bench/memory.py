@@ -17,7 +17,10 @@ not); graph memory (what CUDA graphs' own allocations hold: a ``cudaMallocAsync`
 a graph becomes a memory node, served from a separate driver pool); stack = the per-thread
 stack limit (``cuCtxGetLimit(CU_LIMIT_STACK_SIZE)``, which the driver raises to the largest
 local frame of a kernel launched so far) and local reserve = stack x SMs x the most resident
-threads per SM, what the driver keeps on the card for it.
+threads per SM, what the driver keeps on the card for it; card peak = device used - torch
+reserved + torch's peak reserve so far (``torch.cuda.max_memory_reserved``): what the card
+needed at most, which device used alone misses once torch's cache is emptied
+(``--release-cache``).
 """
 
 from __future__ import annotations
@@ -68,11 +71,21 @@ class Snapshot:
     stack_bytes: int | None
     pool_reserved_gib: float | None = None
     graph_reserved_gib: float | None = None
+    torch_peak_reserved_gib: float | None = None
 
     @property
     def outside_gib(self) -> float:
         """What neither torch's allocator nor warp's pool (in use) holds."""
         return self.device_used_gib - self.torch_reserved_gib - self.warp_pool_gib
+
+    @property
+    def card_peak_gib(self) -> float | None:
+        """Device used had torch held its peak reserve so far: what the card needed at most,
+        the rest unchanged (None without the peak). Higher than device used where torch's
+        cache was emptied since its peak (`trainer.release_cache`)."""
+        if self.torch_peak_reserved_gib is None:
+            return None
+        return self.device_used_gib - self.torch_reserved_gib + self.torch_peak_reserved_gib
 
 
 def local_reserve_gib(stack_bytes: int, sm_count: int, threads_per_sm: int) -> float:
@@ -128,7 +141,8 @@ def snapshot(label: str, device: torch.device, driver: Driver) -> Snapshot:
                     warp_pool_gib=0.0 if warp is None else warp,
                     stack_bytes=driver.stack_bytes(),
                     pool_reserved_gib=driver.pool_reserved_gib(),
-                    graph_reserved_gib=driver.graph_reserved_gib())  # fmt: skip
+                    graph_reserved_gib=driver.graph_reserved_gib(),
+                    torch_peak_reserved_gib=torch.cuda.max_memory_reserved(device) / GIB)  # fmt: skip
 
 
 def _gib(value: float | None) -> str:
@@ -140,8 +154,8 @@ def format_table(snapshots: list[Snapshot], sm_count: int, threads_per_sm: int) 
     lines = [
         "| point | device used GiB | growth GiB | torch allocated GiB | torch reserved GiB "
         "| warp pool GiB | outside GiB | async pool reserved GiB | graph memory GiB | stack KiB "
-        "| local reserve GiB |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| local reserve GiB | card peak GiB |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     previous = 0.0
     for s in snapshots:
@@ -154,7 +168,7 @@ def format_table(snapshots: list[Snapshot], sm_count: int, threads_per_sm: int) 
             f"| {s.label} | {s.device_used_gib:.2f} | {s.device_used_gib - previous:+.2f} "
             f"| {s.torch_allocated_gib:.2f} | {s.torch_reserved_gib:.2f} | {s.warp_pool_gib:.2f} "
             f"| {s.outside_gib:.2f} | {_gib(s.pool_reserved_gib)} | {_gib(s.graph_reserved_gib)} "
-            f"| {stack} | {reserve} |"
+            f"| {stack} | {reserve} | {_gib(s.card_peak_gib)} |"
         )
         previous = s.device_used_gib
     return "\n".join(lines)
@@ -171,6 +185,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--matmul-precision", choices=("highest", "high"), default="highest")
     parser.add_argument("--compile", action="store_true", help="env.compile")
     parser.add_argument("--compile-model", action="store_true", help="trainer.compile_model")
+    parser.add_argument("--release-cache", action="store_true", help="trainer.release_cache")
     parser.add_argument("--cuda-graphs", action=argparse.BooleanOptionalAction, default=True,
                         help="env.cuda_graphs")  # fmt: skip
     parser.add_argument("--recovery", choices=("pool", "off"), default="off",
@@ -185,7 +200,8 @@ def measure(args: argparse.Namespace, tmp_dir: Path) -> tuple[list[Snapshot], di
 
     scale_args = argparse.Namespace(
         device="cuda", backend="mjwarp", worlds=[args.worlds], steps_per_env=args.steps_per_env,
-        compile_model=args.compile_model, micro_batches=args.micro_batches,
+        compile_model=args.compile_model, release_cache=args.release_cache,
+        micro_batches=args.micro_batches,
         recovery=args.recovery, cuda_graphs=args.cuda_graphs, compile=args.compile,
         matmul_precision=args.matmul_precision,
     )  # fmt: skip

@@ -177,6 +177,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="env.compile: torch.compile the env step's tensor work (env and PPO columns)")  # fmt: skip
     parser.add_argument("--compile-model", action="store_true",
                         help="PPO: trainer.compile_model (torch.compile the policy's parts)")  # fmt: skip
+    parser.add_argument("--release-cache", action="store_true",
+                        help="PPO: trainer.release_cache (torch's cache emptied after collection)")  # fmt: skip
     parser.add_argument("--micro-batches", type=int, default=1,
                         help="PPO: ppo.micro_batches (chunks per minibatch; less memory)")  # fmt: skip
     parser.add_argument("--profile-ppo", action="store_true",
@@ -315,7 +317,8 @@ def make_context(args: argparse.Namespace, tmp_dir: Path) -> Context:
     if device != "cpu":  # as pgmt.run does, before CUDA starts
         alloc_conf = apply_cuda_alloc_conf(RunConfig.cuda_alloc_conf, os.environ)
     trainer = TrainerConfig(loggers=["jsonl"], progress_bar=False, steps_per_env=args.steps_per_env,
-                            compile_model=args.compile_model)  # fmt: skip
+                            compile_model=args.compile_model,
+                            release_cache=args.release_cache)  # fmt: skip
     ppo = PPOConfig(micro_batches=args.micro_batches)
     env = EnvConfig(recovery=RecoveryConfig(enabled=args.recovery == "pool"),
                     cuda_graphs=args.cuda_graphs, compile=args.compile)  # fmt: skip
@@ -556,6 +559,7 @@ def _reconstructed(args: argparse.Namespace) -> list[str]:
         + ([] if args.cuda_graphs else ["--no-cuda-graphs"])
         + (["--compile"] if args.compile else [])
         + (["--compile-model"] if args.compile_model else [])
+        + (["--release-cache"] if args.release_cache else [])
     )  # fmt: skip
 
 
@@ -655,7 +659,9 @@ def format_report(
         f"Trainer.iterate() of {args.steps_per_env} steps per env; wandb and progress bar off; "
         f"{info['recovery']}; float32 matmul precision {args.matmul_precision}; "
         f"{args.micro_batches} micro-batch(es) per minibatch; policy parts compiled "
-        f"(trainer.compile_model): {'yes' if args.compile_model else 'no'}. PPO ratio "
+        f"(trainer.compile_model): {'yes' if args.compile_model else 'no'}; torch's cache "
+        f"emptied after collection (trainer.release_cache): "
+        f"{'yes' if args.release_cache else 'no'}. PPO ratio "
         "error = the largest ppo/initial_ratio_error of the timed iterations (|mean importance "
         "ratio - 1| on the first minibatch, before any step: 0 when collector and update agree). "
         "Collect / GAE + update: the iteration's phases (trainer perf/<phase>_s; CUDA: timed by "

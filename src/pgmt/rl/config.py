@@ -123,6 +123,10 @@ class TrainerConfig:
     compile_model: bool = False
     """``torch.compile`` the policy's parts (`PGMTPolicy.compile_parts`) for acting and the
     update; the first iterations pay the compile."""
+    release_cache: bool = False
+    """CUDA: hand torch's cached free blocks back to the card (``torch.cuda.empty_cache``)
+    after each collection, so that the update's peak is not stacked on the blocks the rollout
+    freed; it costs re-mapping them every iteration (`bench memory --release-cache`)."""
 
     def __post_init__(self) -> None:
         for name in ("steps_per_env", "max_iterations", "save_every", "plot_every"):

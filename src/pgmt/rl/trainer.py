@@ -400,6 +400,8 @@ class Trainer:
                 f"the collected batch has no {log_prob_key!r}: build the actor with "
                 "return_log_prob=True"
             )
+        if self.cfg.release_cache and self.device.type == "cuda":
+            torch.cuda.empty_cache()
         phases.mark("collect")
         metrics: dict[str, Any] = {**self.tracker.consume(data), **scheduled}
         # PPO normalises each chunk and minibatch itself (no normalised copy of the rollout);
