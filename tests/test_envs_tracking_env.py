@@ -221,6 +221,8 @@ def test_episode_stats_and_state_dict(motions):
     assert stats["episode/length_mean"] == pytest.approx(10.0)  # 0.2 s at 50 Hz
     assert stats["episode/timeout_rate"] == pytest.approx(1.0)
     assert stats["episode/return/upper"] > 0
+    # the 4 episodes timed out together (survival 1 each): one EMA step of 0.05 from 0
+    assert stats["curriculum/recovery_survival"] == pytest.approx(env.cfg.recovery.ema * 1.0)
     assert env.episode_stats()["episode/count"] == 0.0  # since the last call
     sd = env.state_dict()
     env2 = make_env(motions, n=4)

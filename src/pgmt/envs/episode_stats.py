@@ -112,4 +112,6 @@ class EpisodeStatsMixin:
             float(s["recovery_starts"]) / starts if starts else 0.0
         )
         out["curriculum/recovery_probability"] = float(self.recovery.fraction)
+        # the schedule's input: the share rises once this passes env.recovery.survival_start
+        out["curriculum/recovery_survival"] = float(self.recovery.survival)
         return out
