@@ -77,6 +77,8 @@ def _assert_agree(eager, compiled) -> None:
 def test_compiled_step_matches_eager(world, stage, sync_free):
     gen = torch.Generator().manual_seed(1)
     actions = 0.6 * torch.randn(STEPS, N, robot.NUM_JOINTS, generator=gen)
+    actions[3, 1, 5] = float("nan")  # the action guard, compiled into "pre" on the mask path:
+    actions[4, 2] = 1e6  # a non-finite row ends its world, a huge one is clipped and counted
     torch._dynamo.reset()  # no compiled code from the other cases: the graph count below
     counters.clear()
     for cache in (rnd._INDEX_HASH, rnd._CONSTANTS, rotations._TABLES):
@@ -95,7 +97,9 @@ def test_compiled_step_matches_eager(world, stage, sync_free):
     for name in ("clip_id", "start_frame", "episode_seed", "step_count", "fail_count"):
         assert torch.equal(getattr(a, name), getattr(b, name)), name
     torch.testing.assert_close(a.history.buf, b.history.buf, rtol=0, atol=1e-5)
-    assert a.episode_stats() == pytest.approx(b.episode_stats(), rel=1e-5, nan_ok=True)
+    stats_a, stats_b = a.episode_stats(), b.episode_stats()
+    assert stats_a == pytest.approx(stats_b, rel=1e-5, nan_ok=True)
+    assert stats_b["env/nonfinite_worlds"] == 1.0 and stats_b["env/clipped_action_fraction"] > 0
     # a second compiled env, on the other step path, reuses the compiled code (no guard is on
     # the env object): it must compute with its own tensors, not the first env's
     c, d = (_env(world, stage, not sync_free, compile_=flag, seed=7) for flag in (False, True))

@@ -55,14 +55,17 @@ class ActuationMixin:
         applied = self.action_ring.gather(1, idx).squeeze(1)
         return self._default_q + self._action_scale * applied
 
-    def _pre_traced(self, action: Tensor) -> tuple[Tensor, Tensor | None, Tensor | None]:
-        """What the compiled "pre" part computes (mask path): the targets, and which envs are
-        pushed with what root velocity change ``[N, 3]`` (applied to the sim outside; None
-        without pushes)."""
+    def _pre_traced(
+        self, action: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor | None, Tensor | None]:
+        """What the compiled "pre" part computes (mask path): the guarded action
+        (`_safe_action`), the targets, and which envs are pushed with what root velocity
+        change ``[N, 3]`` (applied to the sim outside; None without pushes)."""
+        action = self._safe_action(action)
         targets = self._delayed_targets(action)
         if not self._pushes:
-            return targets, None, None
-        return targets, *self._push_draws(self.step_count + 1)
+            return action, targets, None, None
+        return action, targets, *self._push_draws(self.step_count + 1)
 
     def _push(self, step: Tensor) -> None:
         """Velocity kicks where ``step [N]`` (the step being taken, 1-based) hits an env's push

@@ -92,11 +92,12 @@ class SegmentedStepMixin:
 
     def _segment_pre(self) -> None:
         io = self._io
-        io["action"].copy_(self._safe_action(io["action"]))
         if not self.cfg.compile:
+            io["action"].copy_(self._safe_action(io["action"]))
             io["targets"].copy_(self._pre_physics(io["action"]))
             return
-        targets, push, dv = self._compiled_part("pre")(io["action"])
+        action, targets, push, dv = self._compiled_part("pre")(io["action"])
+        io["action"].copy_(action)
         if push is not None:
             self._apply_push(push, dv)
         self._disturb()
