@@ -17,7 +17,7 @@ import sys
 
 import numpy as np
 
-from pgmt.eval.failures import GROUP_COLUMNS
+from pgmt.eval.failures import GROUP_COLUMNS, group_masks
 
 SPEC_COLUMNS = ("index", "family", "level", "clip")
 """the episode columns that say which episode it is (the same for every policy)"""
@@ -64,12 +64,8 @@ def paired_rows(a: dict, b: dict, by: str | None = None) -> list[dict]:
     n = common_episodes(a, b)
     ca = np.asarray(a["episodes"]["completed"][:n], dtype=bool)
     cb = np.asarray(b["episodes"]["completed"][:n], dtype=bool)
-    groups = [("all", np.ones(n, dtype=bool))]
-    if by is not None:
-        values = np.asarray(a["episodes"][by][:n], dtype=object)
-        groups += [(str(v), values == v) for v in dict.fromkeys(a["episodes"][by][:n])]
     rows = []
-    for name, mask in groups:
+    for name, mask in group_masks(a["episodes"], by, n):
         only_a, only_b = int((ca & ~cb & mask).sum()), int((cb & ~ca & mask).sum())
         rows.append({"group": name, "episodes": int(mask.sum()), "a": int((ca & mask).sum()),
                      "b": int((cb & mask).sum()), "both": int((ca & cb & mask).sum()),

@@ -21,6 +21,17 @@ GROUP_COLUMNS = ("motion_group", "family", "level")
 """the episode columns a table may be split by"""
 
 
+def group_masks(episodes: dict, by: str | None, count: int) -> list[tuple[str, np.ndarray]]:
+    """``[("all", mask), (value, mask), ...]`` over the first ``count`` episodes: all of them,
+    then (with ``by``, one of `GROUP_COLUMNS`) one ``[count]`` bool mask per value of that
+    column, in order of first appearance."""
+    groups = [("all", np.ones(count, dtype=bool))]
+    if by is not None:
+        values = np.asarray(episodes[by][:count], dtype=object)
+        groups += [(str(v), values == v) for v in dict.fromkeys(values.tolist())]
+    return groups
+
+
 def failure_rows(result: dict, by: str | None = None) -> list[dict]:
     """``[{"group", "episodes", "completed", "ended", "by_reason": {reason: count}}]`` of one
     result: the whole of it, then one row per value of the episode column ``by``;
@@ -31,14 +42,10 @@ def failure_rows(result: dict, by: str | None = None) -> list[dict]:
                          "results recorded what ended each episode; evaluate it again")  # fmt: skip
     ended = np.asarray([bool(e) for e in ep["ended_by"]])
     completed = np.asarray(ep["completed"], dtype=bool)
-    groups = [("all", np.ones(len(ended), dtype=bool))]
-    if by is not None:
-        values = np.asarray(ep[by], dtype=object)
-        groups += [(str(v), values == v) for v in dict.fromkeys(ep[by])]
     return [{"group": name, "episodes": int(mask.sum()), "completed": int(completed[mask].sum()),
              "ended": int((ended & mask).sum()),
              "by_reason": ended_by_counts(ep["ended_by"], mask)}
-            for name, mask in groups]  # fmt: skip
+            for name, mask in group_masks(ep, by, len(ended))]  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
