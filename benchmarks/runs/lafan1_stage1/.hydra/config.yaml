@@ -424,7 +424,7 @@ trainer:
   max_iterations: 30000
   seed: 0
   stage: pretrain
-  time_budget_s: 420
+  time_budget_s: 295
   compact_rollout: true
   normalize_observations: true
   normalize_keys: null
@@ -440,6 +440,7 @@ trainer:
   wandb_group: null
   progress_bar: false
   compile_model: false
+  release_cache: false
 eval:
   protocol_seed: 0
   episodes_per_cell: 192

@@ -117,14 +117,14 @@ hydra:
     - trainer.loggers=[jsonl]
     - trainer.progress_bar=false
     - trainer.save_every=25
-    - trainer.time_budget_s=420
+    - trainer.time_budget_s=295
     - motion=lafan1
     - cache_dir=.gpudata/cache
     - matmul_precision=high
   job:
     name: run
     chdir: false
-    override_dirname: cache_dir=.gpudata/cache,device=cuda,matmul_precision=high,motion=lafan1,trainer.loggers=[jsonl],trainer.progress_bar=false,trainer.save_every=25,trainer.time_budget_s=420
+    override_dirname: cache_dir=.gpudata/cache,device=cuda,matmul_precision=high,motion=lafan1,trainer.loggers=[jsonl],trainer.progress_bar=false,trainer.save_every=25,trainer.time_budget_s=295
     id: ???
     num: ???
     config_name: config

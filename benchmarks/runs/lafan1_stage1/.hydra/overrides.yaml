@@ -2,7 +2,7 @@
 - trainer.loggers=[jsonl]
 - trainer.progress_bar=false
 - trainer.save_every=25
-- trainer.time_budget_s=420
+- trainer.time_budget_s=295
 - motion=lafan1
 - cache_dir=.gpudata/cache
 - matmul_precision=high
