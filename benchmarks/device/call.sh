@@ -66,7 +66,7 @@ for b in ${BENCH:-}; do
 done
 if [ -n "${EVAL:-}" ]; then
   timeout ${EVAL_TIMEOUT:-400} python -m pgmt.run task=eval device=cuda checkpoint=$EVAL \
-    hydra.run.dir=/tmp/pgmt-eval ${EVAL_EXTRA:-} > "$OUT/eval.log" 2>&1
+    hydra.run.dir=/tmp/pgmt-eval 'trainer.loggers=[jsonl]' ${EVAL_EXTRA:-} > "$OUT/eval.log" 2>&1
   echo "eval rc=$?"; tail -4 "$OUT/eval.log"
   cp /tmp/pgmt-eval/eval_result.json "$OUT/" 2>/dev/null || echo "eval: no result"
 fi
@@ -95,7 +95,12 @@ if [ "${TRAIN_S:-0}" -gt 0 ]; then
   keep=$(ls -1 $RUN/checkpoints/*.pt 2>/dev/null | sort -V | tail -1)
   tar czf "$OUT/run.tgz" $(find "$RUN" -path '*/checkpoints' -prune -o -type f -print) $keep
   tar tzf "$OUT/run.tgz" | grep -c '\.pt$' | sed 's/^/checkpoints in run.tgz: /'
-  ls -la "$OUT/run.tgz"
+  # a file over 16 MiB does not come back (a stage-2 run with its checkpoint is ~17 MB):
+  # parts of 15 MiB, joined here by `cat run.tgz.part-* | tar xzf -`
+  if [ $(stat -c %s "$OUT/run.tgz") -gt $((15 * 1024 * 1024)) ]; then
+    split -b 15M "$OUT/run.tgz" "$OUT/run.tgz.part-" && rm "$OUT/run.tgz"
+  fi
+  ls -la "$OUT"/run.tgz*
 fi
 if [ -n "${tests_pid:-}" ]; then
   wait $tests_pid; echo "gpu tests rc=$?"; tail -5 "$OUT/gpu_tests.log"

@@ -18,6 +18,7 @@ from pgmt.config import ConfigError, to_mapping
 from pgmt.evaluate import eval_clips, evaluate_checkpoint
 from pgmt.hardware import ALLOC_CONF_VAR, apply_cuda_alloc_conf, resolve_hardware, stage_budget_s
 from pgmt.rl.distributed import distributed_session, get_dist_info
+from pgmt.rl.mirrors import check_mirrors_installed
 from pgmt.runconfig import RunConfig, parse_saved, pretrain_key
 
 log = logging.getLogger("pgmt.run")
@@ -233,6 +234,7 @@ def run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
 
 
 def _run(cfg: RunConfig, run_dir: Path) -> dict[str, Any]:
+    check_mirrors_installed(cfg.trainer.loggers)  # before any work: a report opens them last
     cfg = resolve_hardware(cfg)
     main_rank = get_dist_info().is_main
     if cfg.task == "eval" and not main_rank:  # rank 0 evaluates alone

@@ -3,10 +3,24 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
+
+
+def check_mirrors_installed(loggers: list[str]) -> None:
+    """Refuse, before any work, mirrors whose package is missing: TorchRL's WandbLogger
+    imports without wandb and fails only when a run opens it (after an evaluation, its
+    report)."""
+    missing = [n for n, pkg in (("wandb", "wandb"), ("tensorboard", "tensorboard"))
+               if n in loggers and importlib.util.find_spec(pkg) is None]  # fmt: skip
+    if missing:
+        raise ImportError(
+            f"trainer.loggers={list(loggers)} names {missing}, not installed here: "
+            f"pip install {' '.join(missing)}, or log to files only with 'trainer.loggers=[jsonl]'"
+        )
 
 
 def wandb_online() -> bool:

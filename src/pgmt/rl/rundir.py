@@ -13,6 +13,7 @@ import datetime as _dt
 import fcntl
 import json
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -86,6 +87,27 @@ def _git(args: list[str], cwd: Path) -> tuple[str | None, str | None]:
     return out.stdout, None
 
 
+DIFF_FILE_MAX_BYTES = 256 * 1024
+"""Largest diff of one file that ``git.diff`` holds in full: code changes fit, while a data file
+the checkout carries (another run's ``metrics.jsonl``, a curve's CSV) would make every run
+folder tens of MB."""
+
+
+def _bounded_diff(diff: str, max_bytes: int = DIFF_FILE_MAX_BYTES) -> str:
+    """``diff`` with each file's part longer than ``max_bytes`` cut to its header and a line
+    saying how much was left out."""
+    parts = re.split(r"(?m)^(?=diff --git )", diff)
+    out = []
+    for part in parts:
+        if len(part.encode()) <= max_bytes:
+            out.append(part)
+            continue
+        header = part.split("\n@@", 1)[0].rstrip("\n")
+        out.append(f"{header}\n# pgmt: {len(part.encode()):,} bytes of this file's diff left out "
+                   f"(over {max_bytes:,}; git.json's status names the file)\n")  # fmt: skip
+    return "".join(out)
+
+
 def git_info(
     repo_dir: str | Path | None = None, exclude: str | Path | None = None
 ) -> tuple[dict[str, Any], str]:
@@ -106,8 +128,8 @@ def git_info(
             paths = ["--", ".", f":(exclude){folder.relative_to(cwd).as_posix()}"]
     status, status_error = _git(["status", "--porcelain", *paths], cwd)
     diff = ""
-    if commit is not None:
-        diff = _git(["diff", "HEAD", *paths], cwd)[0] or ""
+    if commit is not None:  # -D: a deleted file is named, its old text is not written out
+        diff = _bounded_diff(_git(["diff", "-D", "HEAD", *paths], cwd)[0] or "")
     info = {
         "commit": commit.strip() if commit else None,
         "dirty": bool(status.strip()) if status is not None else None,
