@@ -47,6 +47,7 @@ def synthetic_metrics(
         recovery_s=np.full(num, np.nan),
         ended_by=np.stack([~completed & (length % 2 == 0), ~completed & (length % 2 == 1),
                            np.zeros(num, bool), np.zeros(num, bool)], -1),  # fmt: skip
+        sim_overflow=rng.random(num) < 0.05,
     )
 
 

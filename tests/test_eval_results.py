@@ -103,6 +103,26 @@ def test_what_ended_each_episode_is_recorded_and_counted(result):
     validate_result(old)
 
 
+def test_episodes_whose_physics_lost_contacts_are_counted(tmp_path, result):
+    """``sim_overflow`` marks the episodes the simulator's buffers could not hold; each block
+    counts its own, a non-bool value is refused, and a file from before the column reads."""
+    ep = result["episodes"]
+    lost = np.asarray(ep["sim_overflow"], dtype=bool)
+    assert 0 < lost.sum() < lost.size  # eval_synthetic marks ~5%
+    assert result["aggregates"]["overall"]["sim_overflow_episodes"] == int(lost.sum())
+    l9 = np.asarray(ep["level"]) == 9
+    assert result["aggregates"]["l9"]["sim_overflow_episodes"] == int((lost & l9).sum())
+    back = read_result(write_result(result, tmp_path / "eval_result.json"))
+    assert back["episodes"]["sim_overflow"] == ep["sim_overflow"]
+    bad = copy.deepcopy(result)
+    bad["episodes"]["sim_overflow"][0] = 1
+    with pytest.raises(ResultFileError, match=r"sim_overflow\[0\] = 1 is not bool"):
+        validate_result(bad)
+    old = copy.deepcopy(result)
+    del old["episodes"]["sim_overflow"]
+    validate_result(old)
+
+
 def test_non_finite_errors_rejected():
     import dataclasses
 

@@ -119,6 +119,11 @@ def evaluate_checkpoint(cfg: RunConfig, checkpoint: Path, run_dir: Path, motions
         horizon_s=ev.horizon_s, horizon_steps=horizon_steps, start_frames=start_frames,
         pushes=pushes,
     )  # fmt: skip
+    lost = int(metrics.sim_overflow.sum())
+    if lost:
+        log.warning("%d of %d episodes lost contacts or constraint rows in the physics (the "
+                    "`sim_overflow` column; mjwarp: raise sim.njmax / sim.nconmax)",
+                    lost, len(specs))  # fmt: skip
     result["protocol"]["held_frames"] = bool(ev.held_frames)
     result["protocol"]["randomization"] = bool(env_cfg.randomization.enabled)
     result["protocol"]["ref_nonflat_share_median"] = medians

@@ -23,7 +23,7 @@ class EpisodeStatsMixin:
         z = lambda *s: torch.zeros(*s, device=self.device)  # noqa: E731
         return {"count": z(()), "length": z(()), "timeouts": z(()), "failures": z(()),
                 "returns": z(len(self.reward_groups)), "starts": z(()), "recovery_starts": z(()),
-                "level": z(()), "nonfinite": z(()), "clipped": z(()), "actions": z(()),
+                "level": z(()), "nonfinite": z(()), "overflow": z(()), "clipped": z(()), "actions": z(()),
                 "ends": z(len(tm.FAILURE_TESTS) + 1), "terms": z(len(self.rewards.active_terms)),
                 "term_steps": z(())}  # fmt: skip
 
@@ -52,6 +52,7 @@ class EpisodeStatsMixin:
         s["ends"][len(tm.FAILURE_TESTS)] += (truncated & ~timeout & done).sum()  # the clip ended first
         s["failures"] += terminated.sum()
         s["nonfinite"] += (self._nonfinite & done).sum()
+        s["overflow"] += (self.sim_overflowed & done).sum()
         s["returns"] += (self.episode_return * d.unsqueeze(-1)).sum(0)
         s["level"] += (self.level.to(torch.float32) * d).sum()
         # recovery schedule: survival = 1 for episodes that ended without a tracking failure
@@ -98,6 +99,8 @@ class EpisodeStatsMixin:
             out[f"reward/{term}"] = float(s["terms"][i]) / steps if steps else math.nan
         out["episode/count"] = c
         out["env/nonfinite_worlds"] = float(s["nonfinite"])
+        # finished episodes whose physics dropped contacts or constraint rows (sim.njmax, ...)
+        out["env/sim_overflow_episodes"] = float(s["overflow"])
         actions = float(s["actions"])
         out["env/clipped_action_fraction"] = float(s["clipped"]) / actions if actions else 0.0
         if self.curriculum is not None and hasattr(self.curriculum, "stats"):

@@ -16,7 +16,7 @@ from torch import Tensor
 from pgmt import robot
 
 _READOUTS = ("qpos", "qvel", "body_pos_w", "body_quat_w", "body_lin_vel_w", "body_ang_vel_w",
-             "foot_contact_force_w")  # fmt: skip
+             "foot_contact_force_w", "overflowed")  # fmt: skip
 
 
 class Readouts:

@@ -247,6 +247,9 @@ class TrackingEnv(
         self._action_bad = torch.zeros(n, dtype=torch.bool, device=device)  # this step's action
         self._obs_bad = torch.zeros(n, dtype=torch.bool, device=device)  # the last observation
         self._nonfinite = torch.zeros(n, dtype=torch.bool, device=device)  # ended non-finite
+        self.sim_overflowed = torch.zeros(n, dtype=torch.bool, device=device)
+        """``[N]`` the env's physics lost contacts or constraint rows since its episode began
+        (`BatchedSim.overflowed`, as of this step's physics, before any reset)"""
         self.ended_by = torch.zeros(n, len(tm.END_REASONS), dtype=torch.bool, device=device)
         """``[N, R]`` what ended each env's episode early this step (`terminations.END_REASONS`:
         the failure tests that held, or non-finite; all False where none ended)"""
@@ -389,6 +392,7 @@ class TrackingEnv(
         nonfinite = self._action_bad | self._obs_bad
         nonfinite = nonfinite | ~(torch.isfinite(sim.qpos).all(-1) & torch.isfinite(sim.qvel).all(-1))
         self._nonfinite.copy_(nonfinite)
+        self.sim_overflowed.copy_(sim.overflowed)
         # the tests that ended each tracking failure (several may hold at once)
         ended = tests & (terminated & ~nonfinite).unsqueeze(-1)
         self._stats["ends"][: tests.shape[-1]] += ended.sum(0)

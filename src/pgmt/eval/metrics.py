@@ -143,6 +143,7 @@ class EpisodeMetrics:
     ref_nonflat_share: np.ndarray  # [N] float64, the placed reference's window (NaN: unknown)
     recovery_s: np.ndarray  # [N] float64, from the first push (`pgmt.eval.recovery`; NaN: none)
     ended_by: np.ndarray  # [N, R] bool, what ended an early termination (`END_REASONS`)
+    sim_overflow: np.ndarray  # [N] bool, the physics lost contacts or constraint rows
 
 
 class EpisodeMetricsAccumulator:
@@ -230,12 +231,14 @@ class EpisodeMetricsAccumulator:
         ref_nonflat_share: Tensor | None = None,
         recovery_s: np.ndarray | None = None,
         ended_by: Tensor | None = None,
+        sim_overflow: Tensor | None = None,
     ) -> EpisodeMetrics:
         """Per-episode records; ``terminated_early [N]`` bool (a termination, not the horizon);
         ``ref_nonflat_share [N]``: the placed reference's share of its window on non-flat
         ground (None: NaN); ``recovery_s [N]``: the time back from a push (None: NaN);
         ``ended_by [N, R]`` bool: what ended each early termination (`END_REASONS`; None:
-        unknown, all False).
+        unknown, all False); ``sim_overflow [N]`` bool: the episode's physics lost contacts or
+        constraint rows (`BatchedSim.overflowed`; None: unknown, all False).
 
         Raises ``ValueError`` if an env had no active step (its episode was never run).
         """
@@ -267,6 +270,8 @@ class EpisodeMetricsAccumulator:
             else np.asarray(recovery_s, dtype=np.float64),
             ended_by=np.zeros((self.num_envs, len(END_REASONS)), dtype=bool) if ended_by is None
             else ended_by.cpu().numpy().astype(bool),
+            sim_overflow=np.zeros(self.num_envs, dtype=bool) if sim_overflow is None
+            else sim_overflow.cpu().numpy().astype(bool),
         )  # fmt: skip
 
 
@@ -331,6 +336,9 @@ def summarize(episodes: Mapping[str, Sequence], mask: np.ndarray | None = None) 
     }
     if "ended_by" in episodes:
         out["ended_by"] = ended_by_counts(episodes["ended_by"], m)
+    if "sim_overflow" in episodes:
+        lost = np.asarray(episodes["sim_overflow"], dtype=bool)
+        out["sim_overflow_episodes"] = int(lost[m].sum())
     return out
 
 

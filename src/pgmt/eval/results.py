@@ -97,11 +97,12 @@ OPTIONAL_EPISODE_COLUMNS: dict[str, type] = {
     "start_frame": int,  # the clip frame the episode started on
     "recovery_s": float,  # back from the first push (s; null: not back): results with pushes
     "ended_by": str,  # what ended an early termination: END_REASONS joined by "+" ("": none)
+    "sim_overflow": bool,  # the episode's physics lost contacts or constraint rows
 }
 """Columns older result files lack (the first two: before the evaluation placed references on
 the terrain; ``start_frame``: before it recorded where each episode started); ``recovery_s``
 only in results of ``eval.pushes``; ``ended_by``: before the evaluation recorded why episodes
-ended."""
+ended; ``sim_overflow``: before it recorded the episodes whose physics dropped contacts."""
 NULLABLE_EPISODE_COLUMNS = frozenset({"recovery_s"})
 """columns whose episodes may hold null (no value: an episode that never recovered)"""
 PROTOCOL_KEYS = (
@@ -190,6 +191,7 @@ def build_result(
         "ref_nonflat_share": _round(metrics.ref_nonflat_share),
         "ended_by": ["+".join(r for r, on in zip(END_REASONS, row, strict=True) if on)
                      for row in metrics.ended_by],  # fmt: skip
+        "sim_overflow": metrics.sim_overflow.tolist(),
     }
     if start_frames is not None:
         episodes["start_frame"] = np.asarray(start_frames, dtype=np.int64).tolist()

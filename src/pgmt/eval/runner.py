@@ -116,6 +116,7 @@ def _run_batch(
     alive = torch.ones(n, dtype=torch.bool, device=device)
     terminated_early = torch.zeros(n, dtype=torch.bool, device=device)
     ended_by = torch.zeros_like(env.ended_by)  # [N, R] what ended each early termination
+    overflowed = torch.zeros(n, dtype=torch.bool, device=device)  # physics lost contacts
     td: TensorDictBase = env.reset()
     ref_share = env.ref_nonflat_share.clone()
     feet = env.layout.feet
@@ -152,10 +153,11 @@ def _run_batch(
             ended_now = alive & done & terminated
             terminated_early |= ended_now
             ended_by |= ended_now.unsqueeze(-1) & env.ended_by
+            overflowed |= alive & env.sim_overflowed
             alive &= ~done  # a clip-end truncation ends the episode short of the horizon
     return acc.finish(terminated_early, ref_nonflat_share=ref_share,
                       recovery_s=recovery.finish() if recovery is not None else None,
-                      ended_by=ended_by)  # fmt: skip
+                      ended_by=ended_by, sim_overflow=overflowed)  # fmt: skip
 
 
 def _take(metrics: EpisodeMetrics, count: int) -> EpisodeMetrics:

@@ -69,7 +69,8 @@ class EpisodeTracker:
 
 
 COUNT_KEY = "episode/count"
-SUMMED_KEYS = frozenset({"env/nonfinite_worlds"})  # counts of worlds: summed over ranks
+# counts of worlds or episodes: summed over ranks
+SUMMED_KEYS = frozenset({"env/nonfinite_worlds", "env/sim_overflow_episodes"})
 
 
 def combine_rank_stats(per_rank: Sequence[Mapping[str, float]]) -> dict[str, float]:

@@ -265,6 +265,10 @@ class BatchedSim(ABC):
     def _model_field(self, name: str) -> Tensor:
         """Writable per-world model field ``[N, ...]``, one of `BATCHED_MODEL_FIELDS`."""
 
+    @abstractmethod
+    def _overflowed(self) -> Tensor:
+        """``[N]`` bool: worlds that lost contacts or constraint rows since their last reset."""
+
     def _model_changed(self) -> None:  # noqa: B027 (optional hook)
         """Called after per-world model fields were written."""
 
@@ -509,6 +513,14 @@ class BatchedSim(ABC):
             out = fn()
             self._cache[key] = out
         return out
+
+    @property
+    def overflowed(self) -> Tensor:
+        """``[N]`` bool: worlds whose contacts or constraint rows did not all fit the backend's
+        buffers in some substep since their last reset, so that step's physics left them out
+        (mjwarp: ``nconmax``, ``njmax``, ``nccdmax``; C MuJoCo: its arena). Such a world's
+        episode is not the physics it claims to be; the env counts them."""
+        return self._overflowed()
 
     @property
     def qpos(self) -> Tensor:

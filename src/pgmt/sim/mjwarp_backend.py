@@ -47,6 +47,14 @@ def _contact_free_template(model: mujoco.MjModel) -> mujoco.MjData:
     return data
 
 
+_LOST_PHYSICS = sum(
+    int(getattr(mjw.OverflowType, name))
+    for name in ("NEFC", "NJMAX_NNZ", "BROADPHASE", "NARROWPHASE", "CCD", "HFIELD")
+)
+"""the overflows that drop contacts or constraint rows (not the solver's iteration caps, and
+not BADQACC, which the env sees as a non-finite state)"""
+
+
 class MjwarpSim(BatchedSim):
     """`BatchedSim` on mujoco-warp."""
 
@@ -107,10 +115,11 @@ class MjwarpSim(BatchedSim):
             "sensordata": view(d.sensordata),  # [N, nsensordata]
         }
         self._ctrl = view(d.ctrl)  # [N, nu]
+        self._overflow = view(d.overflow)  # [N] int32 bits of mjw.OverflowType, kept to a reset
         self._xfrc = view(d.xfrc_applied)  # [N, nbody, 6]
         self._state_to_clear = [
             view(a)
-            for a in (d.qacc_warmstart, d.act, d.qfrc_applied, d.xfrc_applied, d.time)
+            for a in (d.qacc_warmstart, d.act, d.qfrc_applied, d.xfrc_applied, d.time, d.overflow)
             if a.size
         ]
         self._fields = {f: view(getattr(self._m, f)) for f in BATCHED_MODEL_FIELDS}
@@ -220,6 +229,9 @@ class MjwarpSim(BatchedSim):
 
     def _applied_wrench(self) -> Tensor:
         return self._xfrc
+
+    def _overflowed(self) -> Tensor:
+        return (self._overflow & _LOST_PHYSICS) != 0
 
     def _model_field(self, name: str) -> Tensor:
         return self._fields[name]

@@ -16,6 +16,8 @@ from torch import Tensor
 
 from pgmt.sim.base import BATCHED_MODEL_FIELDS, BatchedSim
 
+_ARENA_FULL = [int(mujoco.mjtWarning.mjWARN_CONTACTFULL), int(mujoco.mjtWarning.mjWARN_CNSTRFULL)]
+"""the warnings of a step whose contacts or constraints did not fit the arena (it drops them)"""
 _RAW_FIELDS = ("qpos", "qvel", "xpos", "xquat", "cvel", "subtree_com", "sensordata")
 
 
@@ -50,6 +52,8 @@ class MujocoSim(BatchedSim):
             name: torch.from_numpy(self._batch.expand(name)) for name in BATCHED_MODEL_FIELDS
         }
         self._batch.reset(None)  # model defaults + mj_forward, so read-outs are defined
+        # warning counters [N, mjNWARNING, (lastinfo, number)], live; a world's reset zeroes them
+        self._warnings = self._batch.warning
 
     def _reset(self, env_ids: Tensor, qpos: Tensor, qvel: Tensor, ctrl: Tensor) -> None:
         ids = env_ids.numpy()
@@ -80,6 +84,10 @@ class MujocoSim(BatchedSim):
 
     def _applied_wrench(self) -> Tensor:
         return self._xfrc
+
+    def _overflowed(self) -> Tensor:
+        full = self._warnings[:, _ARENA_FULL, 1]  # [N, 2] counts
+        return torch.from_numpy((full > 0).any(-1))
 
     def _model_field(self, name: str) -> Tensor:
         return self._fields[name]
