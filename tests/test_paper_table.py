@@ -204,3 +204,16 @@ def test_row_evaluated_under_other_protocol_is_flagged(tmp_path):
     man = load_manifest(MANIFEST)
     md = render_markdown(man, table_rows(man, read_results(d)))
     assert "different protocols" in md
+
+
+def test_the_committed_table_is_rebuilt_from_the_committed_results(tmp_path):
+    """``paper/build/`` is committed beside ``ablations/results/``: a result collected without
+    ``paper/build.sh`` run again leaves the committed table stale, and this says so."""
+    results = ROOT / "ablations" / "results"
+    read_results(results)  # every committed result validates
+    build(results, tmp_path, MANIFEST)
+    for name in ("main_table.md", "main_table.tex", "main_table_notes.tex", "breakdowns.md"):
+        committed = ROOT / "paper" / "build" / name
+        assert committed.read_text() == (tmp_path / name).read_text(), (
+            f"paper/build/{name} is not what ablations/results/ gives: run paper/build.sh"
+        )
