@@ -54,8 +54,24 @@ def test_cost_uses_last_stage_and_skips_warmup():
         "peak_gpu_mem_gib": 9.0,
         "envs_per_gpu": 1024,
         "world_size": 1,
+        "gpu_minutes": pytest.approx((30.0 + 4.0 + 6.0) / 60),  # the warm-up iteration ran too
+        "cards": None,  # no devices.jsonl: a run from before it
     }
     assert training_cost(rows, {}, stage="stage1")["s_per_iteration"] == 1.0
+    assert training_cost(rows, {}, world_size=4)["gpu_minutes"] == pytest.approx(4 * 40 / 60)
+
+
+def test_cards_count_the_iterations_each_device_trained():
+    """A run started on one card and resumed on another twice; the second resume re-trains
+    from iteration 4 (a lost call's iterations 4-5 came back from nowhere)."""
+    rows = [{"iteration": i, "stage": "stage1", "perf/s_per_iteration": 1.0} for i in range(1, 8)]
+    devices = [{"from_iteration": 1, "device": "NVIDIA H200"},
+               {"from_iteration": 4, "device": "NVIDIA H100 80GB HBM3"},
+               {"from_iteration": 4, "device": "cpu"}]  # fmt: skip
+    cost = training_cost(rows, {}, devices=devices)
+    assert cost["cards"] == {"NVIDIA H200": 3, "cpu": 4}
+    late = [{"from_iteration": 3, "device": "cpu"}]  # iterations 1-2 unrecorded
+    assert training_cost(rows, {}, devices=late)["cards"] == {"unknown": 2, "cpu": 5}
 
 
 def test_missing_values_are_none_not_zero():

@@ -109,6 +109,8 @@ def test_a_resume_keeps_the_first_config_and_refuses_learning_changes(tmp_path):
     resumes = [json.loads(ln) for ln in (run_dir / "resumes.jsonl").read_text().splitlines()]
     assert [r["iteration"] for r in resumes] == [1, 2, 3]
     assert resumes[2]["changes"] == []
+    devices = [json.loads(ln) for ln in (run_dir / "devices.jsonl").read_text().splitlines()]
+    assert [(d["from_iteration"], d["device"]) for d in devices] == [(i, "cpu") for i in (1, 2, 3, 4)]
     last = json.loads((run_dir / "metrics.jsonl").read_text().splitlines()[-1])
     assert last["iteration"] == 4
 

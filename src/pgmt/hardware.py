@@ -68,6 +68,13 @@ def resolve_hardware(cfg: RunConfig) -> RunConfig:
     return with_num_envs(cfg, num_envs)
 
 
+def device_name(device: torch.device | str) -> str:
+    """The card's name (``torch.cuda.get_device_name``, e.g. "NVIDIA H100 80GB HBM3"), or
+    ``cpu``."""
+    device = torch.device(device)
+    return torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
+
+
 def stage_budget_s(cfg: RunConfig, device: str) -> float | None:
     """Wall-clock seconds after which a training stage counts as finished (CPU runs only)."""
     if device == "cpu" and cfg.cpu_budget_minutes:

@@ -16,7 +16,13 @@ import torch
 from pgmt.build import build_env, build_policy_for, load_motions, motion_set_record
 from pgmt.config import ConfigError, to_mapping
 from pgmt.evaluate import eval_clips, evaluate_checkpoint
-from pgmt.hardware import ALLOC_CONF_VAR, apply_cuda_alloc_conf, resolve_hardware, stage_budget_s
+from pgmt.hardware import (
+    ALLOC_CONF_VAR,
+    apply_cuda_alloc_conf,
+    device_name,
+    resolve_hardware,
+    stage_budget_s,
+)
 from pgmt.rl.distributed import distributed_session, get_dist_info
 from pgmt.rl.mirrors import check_mirrors_installed
 from pgmt.runconfig import RunConfig, parse_saved, pretrain_key
@@ -103,7 +109,7 @@ def _train_stage(
 ) -> StageResult:
     from pgmt.models import inject_perception
     from pgmt.rl.checkpoint import CorruptCheckpointError
-    from pgmt.rl.rundir import record_resume, write_run_info
+    from pgmt.rl.rundir import record_device, record_resume, write_run_info
     from pgmt.rl.trainer import CHECKPOINT_DIR, Trainer, latest_checkpoint
 
     done = stage_done(run_dir)
@@ -153,6 +159,9 @@ def _train_stage(
         break
     if resumed and dist_info.is_main:
         record_resume(run_dir, trainer.iteration, resolved, changes)
+    if dist_info.is_main:
+        record_device(run_dir, trainer.iteration + 1, device_name(env.device),
+                      dist_info.world_size)  # fmt: skip
     if not resumed and init_checkpoint is not None:
         log.info("%s: starting from stage-1 checkpoint %s", stage, init_checkpoint)
 

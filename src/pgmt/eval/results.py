@@ -59,6 +59,7 @@ from pgmt.eval.training import (
     training_cost,
     training_curves,
 )
+from pgmt.rl.rundir import read_devices
 
 SCHEMA_VERSION = 1
 
@@ -501,6 +502,7 @@ def collect(
         world_size = None
         if (last_run / "seeds.json").is_file():
             world_size = json.loads((last_run / "seeds.json").read_text()).get("world_size")
-        result["training_cost"] = training_cost(parts[-1], config, world_size=world_size)
+        result["training_cost"] = training_cost(parts[-1], config, world_size=world_size,
+                                                devices=read_devices(last_run))  # fmt: skip
     stem = result_stem(result["row"], result.get("variant"))
     return write_result(result, Path(results_dir) / f"{stem}.json")

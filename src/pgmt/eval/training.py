@@ -11,6 +11,10 @@
 - **envs per GPU**: the resolved config's ``num_envs`` (one env per rank, DESIGN §9), with
   ``world_size`` recorded beside it (from the run folder's ``seeds.json`` written by
   `pgmt.rl.rundir`, else a ``world_size`` config key, else 1).
+- **GPU-minutes**: the sum of ``perf/s_per_iteration`` over every iteration of the cost stage
+  (warm-up included: it ran), times ``world_size``, over 60.
+- **cards**: iterations of the cost stage trained on each device, from the run folder's
+  ``devices.jsonl`` (`pgmt.rl.rundir.record_device`; None for a run from before it).
 
 A value that was never logged is ``None`` ("missing"), never 0.
 """
@@ -86,12 +90,14 @@ def training_cost(
     stage: str | int | None = None,
     warmup_iterations: int = 1,
     world_size: int | None = None,
+    devices: Sequence[Mapping] | None = None,
 ) -> dict:
     """Training-cost block of a result file (see the module docstring for definitions).
 
     ``stage`` defaults to the stage of the last row (the trainer logs e.g. ``"stage2"``).
     ``world_size`` defaults to the config's ``world_size`` key, else 1. A peak GPU memory of 0
-    (the trainer's value on a CPU run) counts as not measured (``None``).
+    (the trainer's value on a CPU run) counts as not measured (``None``). ``devices``: the
+    run's ``devices.jsonl`` lines (``from_iteration``, ``device``), for ``cards``.
     """
     if stage is None and rows:
         stage = rows[-1].get("stage")
@@ -103,6 +109,7 @@ def training_cost(
     if world_size is None:
         found = find_key(config, "world_size")
         world_size = 1 if found is None else int(found)
+    spent = _finite(r.get("perf/s_per_iteration") for r in sel)
     return {
         "stage": stage,
         "iterations": len(sel),
@@ -110,7 +117,26 @@ def training_cost(
         "peak_gpu_mem_gib": max(mem) if mem else None,
         "envs_per_gpu": None if num_envs is None else int(num_envs),
         "world_size": int(world_size),
+        "gpu_minutes": sum(spent) * int(world_size) / 60 if spent else None,
+        "cards": None if devices is None else cards_by_iteration(sel, devices),
     }
+
+
+def cards_by_iteration(rows: Sequence[Mapping], devices: Sequence[Mapping]) -> dict[str, int]:
+    """``{device: iterations of rows it trained}``: each ``devices`` line covers its
+    ``from_iteration`` up to the next line's (a resume's line replaces an earlier one from the
+    same iteration on: the iterations after a lost call were trained again)."""
+    starts = sorted((int(d["from_iteration"]), i, str(d["device"])) for i, d in enumerate(devices))
+    out: dict[str, int] = {}
+    for r in rows:
+        it = int(r["iteration"])
+        owner = None
+        for first, _, name in starts:  # the last line starting at or before the iteration
+            if first <= it:
+                owner = name
+        key = owner if owner is not None else "unknown"
+        out[key] = out.get(key, 0) + 1
+    return out
 
 
 def training_curves(rows: Sequence[Mapping]) -> dict:

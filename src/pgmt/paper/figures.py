@@ -458,7 +458,8 @@ def save(fig: plt.Figure, out_dir: Path, stem: str, dpi: int) -> list[Path]:
     """Write ``stem.png`` and ``stem.pdf``; returns the paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / f"{stem}.png", out_dir / f"{stem}.pdf"]
+    # no creation date: a rebuild from the same results gives the same committed files
     fig.savefig(paths[0], dpi=dpi)
-    fig.savefig(paths[1])
+    fig.savefig(paths[1], metadata={"CreationDate": None})
     plt.close(fig)
     return paths

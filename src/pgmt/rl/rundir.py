@@ -4,7 +4,8 @@ that one process at a time owns (`RunLock`).
 The first start writes ``config.yaml``, ``git.json``, ``git.diff`` and ``seeds.json``; they
 are never rewritten. Each resume appends a line to ``resumes.jsonl`` (iteration, time, code,
 config changes), and a resume that changes the config also writes the whole new config as
-``config.resume-iter_NNNNNNN.yaml``.
+``config.resume-iter_NNNNNNN.yaml``. Every start and resume appends the card it trains on to
+``devices.jsonl``.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ GIT_FILE = "git.json"
 GIT_DIFF_FILE = "git.diff"
 SEEDS_FILE = "seeds.json"
 RESUMES_FILE = "resumes.jsonl"
+DEVICES_FILE = "devices.jsonl"
 LOCK_FILE = ".run.lock"
 HYDRA_OVERRIDES_FILE = ".hydra/overrides.yaml"
 
@@ -220,6 +222,25 @@ def record_resume(
         line["config"] = name
     with open(run_dir / RESUMES_FILE, "a") as f:
         f.write(json.dumps(line) + "\n")
+
+
+def record_device(run_dir: str | Path, first_iteration: int, device: str, world_size: int) -> None:
+    """Append the card (or ``cpu``) that trains the run from ``first_iteration`` on to
+    ``devices.jsonl``: one line per start or resume, so a run continued on other machines says
+    which iterations each trained (`pgmt.eval.training.training_cost` reads it)."""
+    line = {"from_iteration": int(first_iteration), "device": device,
+            "world_size": int(world_size),
+            "utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}  # fmt: skip
+    with open(Path(run_dir) / DEVICES_FILE, "a") as f:
+        f.write(json.dumps(line) + "\n")
+
+
+def read_devices(run_dir: str | Path) -> list[dict] | None:
+    """The lines of ``devices.jsonl`` (None: the run predates it)."""
+    path = Path(run_dir) / DEVICES_FILE
+    if not path.is_file():
+        return None
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
 def _plain(value: Any) -> Any:
