@@ -10,7 +10,7 @@ import pytest
 import torch
 import yaml
 
-from pgmt.rl.checkpoint import load_checkpoint, save_checkpoint
+from pgmt.rl.checkpoint import load_checkpoint, save_checkpoint, write_weights_only
 from pgmt.rl.config import PPOConfig, TrainerConfig
 from pgmt.rl.logger import FIXED_METRICS, read_metrics
 from pgmt.rl.rundir import DIFF_FILE_MAX_BYTES, write_run_info
@@ -286,6 +286,41 @@ def test_warm_start_takes_weights_and_shared_normaliser_stats_only(tmp_path):
     assert second.iteration == 0
     second.train(1)
     assert load_checkpoint(checkpoint_path(tmp_path / "s2", 1))["stage"] == "stage2"
+
+
+def test_a_weights_only_copy_keeps_the_policy_and_refuses_to_train_on(tmp_path):
+    """The copy a finished row commits: the same model and normaliser tensors in a smaller
+    file; a resume, or a stage start that takes its learning rate, refuses it by name."""
+    first = _trainer(tmp_path / "s1")
+    first.train(2)
+    full = checkpoint_path(tmp_path / "s1", 2)
+    light = write_weights_only(full, tmp_path / "weights.pt")
+    a, b = load_checkpoint(full), load_checkpoint(light)
+    assert light.stat().st_size < full.stat().st_size / 2  # Adam's moments are 2/3 of it
+    assert "ppo" not in b and "ranks" not in b and b["weights_only"]
+    for part in ("model", "normalizer"):
+        assert a[part].keys() == b[part].keys()
+        for key, value in a[part].items():
+            assert torch.equal(b[part][key], value), key
+    assert (b["stage"], b["config"], b["iteration"]) == (a["stage"], a["config"], a["iteration"])
+    with pytest.raises(ValueError, match=r"weights-only.*resume from.*full checkpoint"):
+        _trainer(tmp_path / "again").resume(light)
+    second = _trainer(tmp_path / "s2", stage="stage2", ppo=PPOConfig(warm_start_lr=True))
+    with pytest.raises(ValueError, match=r"weights-only.*learning rate"):
+        second.warm_start(light, lambda model, s: model.load_state_dict(s))
+    third = _trainer(tmp_path / "s3", stage="stage2", ppo=PPOConfig(warm_start_lr=False))
+    third.warm_start(light, lambda model, s: model.load_state_dict(s))  # weights alone: fine
+    assert weights_cli([str(tmp_path / "missing.pt"), str(tmp_path / "w.pt")]) == 2
+
+
+def weights_cli(argv: list[str]) -> int:
+    from pgmt.rl.weights import main
+
+    try:
+        main(argv)
+    except SystemExit as stop:
+        return int(stop.code or 0)
+    return 0
 
 
 @pytest.mark.parametrize("carry", [True, False])

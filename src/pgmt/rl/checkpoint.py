@@ -111,6 +111,28 @@ def load_checkpoint(
     return state
 
 
+WEIGHTS_KEYS = ("stage", "architecture", "model", "normalizer", "iteration", "env_steps",
+                "wall_s", "world_size", "config")  # fmt: skip
+"""What a weights-only checkpoint keeps: what evaluation, play and export read."""
+
+
+def write_weights_only(src: str | Path, dst: str | Path) -> Path:
+    """The policy of checkpoint ``src`` without the optimiser, RNG and env states (about a
+    third of the file): evaluates and exports as ``src`` does, but cannot be resumed."""
+    state = load_checkpoint(src)
+    kept = {k: state[k] for k in WEIGHTS_KEYS if k in state}
+    return save_checkpoint(dst, {**kept, "weights_only": True, "weights_of": str(src)})
+
+
+def refuse_weights_only(state: Mapping[str, Any], path: str | Path, use: str) -> None:
+    """A clear error where a weights-only checkpoint is asked to ``use`` training state."""
+    if state.get("weights_only"):
+        raise ValueError(
+            f"checkpoint {path} is weights-only (written from {state.get('weights_of')}): it "
+            f"has no optimiser or RNG state to {use}; use the run's full checkpoint"
+        )
+
+
 def _first_line(err: BaseException) -> str:
     lines = [ln for ln in str(err).splitlines() if ln.strip()]
     hint = next((ln for ln in lines if "got <" in ln or "GLOBAL" in ln), lines[0] if lines else "")

@@ -33,6 +33,7 @@ from tqdm.auto import tqdm
 from pgmt.rl.checkpoint import (
     architecture_signature,
     load_checkpoint,
+    refuse_weights_only,
     rng_state,
     save_checkpoint,
     set_rng_state,
@@ -310,6 +311,7 @@ class Trainer:
         if self._collector is not None:
             raise RuntimeError("resume() must be called before train()")
         state = load_checkpoint(path, self.cfg.stage, self.architecture, map_location=self.device)
+        refuse_weights_only(state, path, "resume from")
         self.model.load_state_dict(state["model"])
         if self.normalizer is not None:
             self.normalizer.load_state_dict(state["normalizer"])
@@ -346,6 +348,8 @@ class Trainer:
         if self._collector is not None:
             raise RuntimeError("warm_start() must be called before train()")
         state = load_checkpoint(path, map_location=self.device)
+        if self.ppo.cfg.warm_start_lr:  # its learning rate is in the optimiser state
+            refuse_weights_only(state, path, "take the learning rate from (ppo.warm_start_lr)")
         load_model(self.model, state["model"])
         broadcast_module(self.model)
         if self.normalizer is not None and state.get("normalizer") is not None:
