@@ -23,9 +23,9 @@ class EpisodeStatsMixin:
         z = lambda *s: torch.zeros(*s, device=self.device)  # noqa: E731
         return {"count": z(()), "length": z(()), "timeouts": z(()), "failures": z(()),
                 "returns": z(len(self.reward_groups)), "starts": z(()), "recovery_starts": z(()),
-                "level": z(()), "nonfinite": z(()), "overflow": z(()), "clipped": z(()), "actions": z(()),
+                "level": z(()), "nonfinite": z(()), "clipped": z(()), "actions": z(()),
                 "ends": z(len(tm.FAILURE_TESTS) + 1), "terms": z(len(self.rewards.active_terms)),
-                "term_steps": z(())}  # fmt: skip
+                "term_steps": z(()), "overflow": z(())}  # fmt: skip
 
     def _record_finished(self, done: Tensor, terminated: Tensor, truncated: Tensor) -> None:
         """Statistics, recovery schedule and curriculum of the episodes that end where
