@@ -25,7 +25,12 @@ from pgmt.config import to_mapping  # noqa: E402
 from pgmt.export import PARITY_TOLERANCE, export_checkpoint, read_metadata  # noqa: E402
 from pgmt.export.__main__ import main  # noqa: E402
 from pgmt.hardware import with_num_envs  # noqa: E402
-from pgmt.rl.checkpoint import architecture_signature, load_checkpoint, save_checkpoint  # noqa: E402
+from pgmt.rl.checkpoint import (  # noqa: E402
+    architecture_signature,
+    load_checkpoint,
+    save_checkpoint,
+    write_weights_only,
+)
 from pgmt.rl.normalizer import ObservationNormalizer  # noqa: E402
 from pgmt.runconfig import RunConfig, parse_saved  # noqa: E402
 from pgmt.terrain import TerrainConfig  # noqa: E402
@@ -156,6 +161,21 @@ def test_checkpoint_without_normaliser(exported, tmp_path):
     obs, names = exported["observations"], INPUTS[exported["stage"]]
     want = acting_action(load_eval_policy(load_checkpoint(path), exported["env"]), obs)
     assert np.abs(onnx_action(result.onnx_path, obs, names) - want).max() <= PARITY_TOLERANCE
+
+
+def test_a_weights_only_copy_exports_the_same_graph(exported, tmp_path):
+    """A full training checkpoint (optimiser and RNG states added) and its weights-only copy
+    give the same actions through their graphs."""
+    full = save_checkpoint(tmp_path / "iter_0000007.pt", {
+        **exported["state"], "ppo": {"lr": 1e-3, "moments": torch.ones(3)},
+        "ranks": [{"rng": {"torch": torch.get_rng_state()}}],
+    })  # fmt: skip
+    light = write_weights_only(full, tmp_path / "weights.pt")
+    a = export_checkpoint(full, tmp_path / "full.onnx", check_samples=8)
+    b = export_checkpoint(light, tmp_path / "light.onnx", check_samples=8)
+    obs, names = exported["observations"], INPUTS[exported["stage"]]
+    got_a, got_b = (onnx_action(r.onnx_path, obs, names) for r in (a, b))
+    assert np.array_equal(got_a, got_b)
 
 
 def test_elevation_input_only_in_stage2_and_read(exported):
