@@ -101,6 +101,10 @@ if [ "${TRAIN_S:-0}" -gt 0 ]; then
     split -b 15M "$OUT/run.tgz" "$OUT/run.tgz.part-" && rm "$OUT/run.tgz"
   fi
   ls -la "$OUT"/run.tgz*
+  # a copy outside the checkout lasts while the machine does: if this call's files do not
+  # come back, a call right after (within the 30 s the machine stays) can return it with
+  # `cp /tmp/pgmt-last/* $OUT/`
+  rm -rf /tmp/pgmt-last && mkdir -p /tmp/pgmt-last && cp "$OUT"/run.tgz* /tmp/pgmt-last/
 fi
 if [ -n "${tests_pid:-}" ]; then
   wait $tests_pid; echo "gpu tests rc=$?"; tail -5 "$OUT/gpu_tests.log"
