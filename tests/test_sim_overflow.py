@@ -62,23 +62,28 @@ def test_a_world_that_lost_contacts_is_flagged_until_its_reset(backend):
 
 
 @pytest.mark.parametrize("sync_free", [False, True], ids=["indices", "masks"])
-def test_the_env_counts_finished_episodes_whose_physics_lost_contacts(sync_free, monkeypatch):
-    """Worlds 0 and 2 lose contacts; only world 2's episode ends (a NaN action), so one
-    finished episode is counted, and `TrackingEnv.sim_overflowed` shows both before resets."""
+def test_the_env_counts_finished_episodes_whose_physics_lost_contacts(sync_free):
+    """Every world stands on its feet with room for 4 constraint rows, so every world loses
+    some; world 2's episode ends (a NaN action) and is counted once. The count must be read
+    before the reset clears the world's flag, which a read after it would miss."""
     clip = synthetic_raw_clip(num_frames=300, name="walk", speed=0.4, yaw_rate=0.3, joint_amp=0.1)
     cfg = EnvConfig(num_envs=4, randomization=RandomizationConfig(enabled=False),
                     adaptive_sampling=False)  # fmt: skip
-    env = TrackingEnv(cfg, MotionLibrary([process_clip(clip)]))
+    sim = make_sim("mjwarp", build_scene(), 4, decimation=cfg.decimation, njmax=4)
+    env = TrackingEnv(cfg, MotionLibrary([process_clip(clip)]), sim=sim)
     env.sync_free = sync_free
     td = env.reset()
+    for _ in range(3):  # the feet settle on the floor
+        td["action"] = torch.zeros(4, 29)
+        _, td = env.step_and_maybe_reset(td)
+    assert sim.overflowed.all()
     env.episode_stats()
-    lost = torch.tensor([True, False, True, False])
-    monkeypatch.setattr(env.sim, "_overflowed", lambda: lost)
     action = torch.zeros(4, 29)
     action[2, 0] = float("nan")
     td["action"] = action
     out, td = env.step_and_maybe_reset(td)
     assert out["next", "done"].squeeze(-1).tolist() == [False, False, True, False]
-    assert env.sim_overflowed.tolist() == lost.tolist()
+    assert env.sim_overflowed.all()  # as of the step's physics
+    assert sim.overflowed.tolist() == [True, True, False, True]  # world 2 was reset since
     assert env.episode_stats()["env/sim_overflow_episodes"] == 1.0
     assert env.episode_stats()["env/sim_overflow_episodes"] == 0.0  # counted once
