@@ -14,11 +14,11 @@ def check_mirrors_installed(loggers: list[str]) -> None:
     """Refuse, before any work, mirrors whose package is missing: TorchRL's WandbLogger
     imports without wandb and fails only when a run opens it (after an evaluation, its
     report)."""
-    missing = [n for n, pkg in (("wandb", "wandb"), ("tensorboard", "tensorboard"))
-               if n in loggers and importlib.util.find_spec(pkg) is None]  # fmt: skip
+    missing = [n for n in ("wandb", "tensorboard")
+               if n in loggers and importlib.util.find_spec(n) is None]  # fmt: skip
     if missing:
         raise ImportError(
-            f"trainer.loggers={list(loggers)} names {missing}, not installed here: "
+            f"trainer.loggers names {missing}, not installed here: "
             f"pip install {' '.join(missing)}, or log to files only with 'trainer.loggers=[jsonl]'"
         )
 
@@ -33,10 +33,9 @@ def open_wandb(run_dir: Path, chunk: str, project: str, entity: str | None, tags
                group: str | None):  # fmt: skip
     """TorchRL's WandbLogger for one ``chunk`` of the run (its first iteration, or ``report``):
     online the run ``wandb_id`` continued, offline a new run ``<folder>@<chunk>`` of ``group``."""
-    try:
-        from torchrl.record.loggers import WandbLogger
-    except ImportError as err:  # wandb is a dependency; TorchRL refuses without it
-        raise ImportError(f"trainer.loggers names wandb, but {err}: pip install wandb") from None
+    check_mirrors_installed(["wandb"])  # TorchRL's logger imports without it, fails here
+    from torchrl.record.loggers import WandbLogger
+
     mode = os.environ.get("WANDB_MODE", "offline")
     online = wandb_online() and wandb_id is not None
     return WandbLogger(
@@ -50,12 +49,7 @@ def open_wandb(run_dir: Path, chunk: str, project: str, entity: str | None, tags
 
 def open_tensorboard(run_dir: Path, chunk: str):
     """TorchRL's TensorboardLogger writing ``run_dir/tensorboard/chunk@<chunk>``."""
-    try:
-        import tensorboard  # noqa: F401  (torch.utils.tensorboard needs it)
-    except ImportError:
-        raise ImportError(
-            "trainer.loggers names tensorboard, which is not installed: pip install 'pgmt[tensorboard]'"
-        ) from None
+    check_mirrors_installed(["tensorboard"])  # torch.utils.tensorboard needs it
     from torchrl.record.loggers import TensorboardLogger
 
     return TensorboardLogger(exp_name=f"chunk@{chunk}", log_dir=str(run_dir / "tensorboard"))
