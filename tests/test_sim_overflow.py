@@ -87,3 +87,17 @@ def test_the_env_counts_finished_episodes_whose_physics_lost_contacts(sync_free)
     assert sim.overflowed.tolist() == [True, True, False, True]  # world 2 was reset since
     assert env.episode_stats()["env/sim_overflow_episodes"] == 1.0
     assert env.episode_stats()["env/sim_overflow_episodes"] == 0.0  # counted once
+
+
+def test_mjwarp_counts_a_failed_penetration_search_but_not_a_solver_cap():
+    """mujoco-warp's EPA drops the pair's contact when its horizon buffer is full (it printed
+    "EPA horizon = 24 isn't large enough" in the stage-2 run at 15,360 envs); the solver's
+    iteration caps leave every contact in place. The bits are set as mujoco-warp sets them."""
+    import mujoco_warp as mjw
+
+    sim = make_sim("mjwarp", build_scene(), 3, decimation=1)
+    qpos, qvel = default_state(3)
+    sim.reset(torch.arange(3), qpos, qvel)
+    sim._overflow[0] = int(mjw.OverflowType.EPA_HORIZON)
+    sim._overflow[1] = int(mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS)
+    assert sim.overflowed.tolist() == [True, False, False]

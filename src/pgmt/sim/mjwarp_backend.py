@@ -49,10 +49,11 @@ def _contact_free_template(model: mujoco.MjModel) -> mujoco.MjData:
 
 _LOST_PHYSICS = sum(
     int(getattr(mjw.OverflowType, name))
-    for name in ("NEFC", "NJMAX_NNZ", "BROADPHASE", "NARROWPHASE", "CCD", "HFIELD")
+    for name in ("NEFC", "NJMAX_NNZ", "BROADPHASE", "NARROWPHASE", "CCD", "HFIELD", "EPA_HORIZON")
 )
-"""the overflows that drop contacts or constraint rows (not the solver's iteration caps, and
-not BADQACC, which the env sees as a non-finite state)"""
+"""the overflows that drop contacts or constraint rows (EPA_HORIZON: the penetration search
+gives up and its pair makes no contact); not the solver's iteration caps, and not BADQACC,
+which the env sees as a non-finite state"""
 
 
 class MjwarpSim(BatchedSim):
