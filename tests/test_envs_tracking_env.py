@@ -255,6 +255,26 @@ def test_recovery_starts_from_pool(motions, tmp_path):
     assert env.episode_stats()["curriculum/recovery_fraction"] == 1.0
 
 
+def test_recovery_schedule_ramps_between_its_survival_bounds():
+    """The pool share is 0 up to ``survival_start``, linear to ``max_fraction`` at
+    ``survival_full`` and flat after it; the default opens at the survival the LAFAN1 stage-1
+    policy reached (0.34 after 90 GPU-minutes), which the old start of 0.5 never did."""
+    from pgmt.envs import RecoveryConfig
+    from pgmt.envs.recovery import RecoverySchedule
+
+    sched = RecoverySchedule(RecoveryConfig(max_fraction=0.2, survival_start=0.2,
+                                            survival_full=0.6), "cpu")  # fmt: skip
+    for survival, share in ((0.0, 0.0), (0.2, 0.0), (0.3, 0.05), (0.5, 0.15), (0.6, 0.2),
+                            (1.0, 0.2)):  # fmt: skip
+        sched.survival.fill_(survival)
+        assert float(sched.fraction) == pytest.approx(share, abs=1e-7), survival
+    default = RecoverySchedule(RecoveryConfig(), "cpu")
+    default.survival.fill_(0.34)
+    assert float(default.fraction) > 0.05
+    with pytest.raises(ValueError, match="must exceed"):
+        RecoverySchedule(RecoveryConfig(survival_start=0.6, survival_full=0.6), "cpu")
+
+
 def test_recovery_pool_cli_and_env_bench(tmp_path, capsys):
     import argparse
     import json

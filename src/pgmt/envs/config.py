@@ -194,9 +194,12 @@ class RecoveryConfig:
     """npz file with ``qpos [P, 36]`` and ``qvel [P, 35]`` (``python -m pgmt.envs recovery-pool``)."""
     max_fraction: float = 0.2
     """Largest share of episodes started from the pool (-)."""
-    survival_start: float = 0.5
-    """Measured survival (mean episode length / horizon) where the share starts to grow (-)."""
-    survival_full: float = 0.9
+    survival_start: float = 0.2
+    """Smoothed survival of finished episodes (1 without a tracking failure, else length /
+    horizon) where the share starts to grow (-). Finished episodes over-represent short ones:
+    LAFAN1 policies sit at 0.34-0.39 after 90 GPU-minutes (`benchmarks/RESULTS.md`, session
+    22), so a start at 0.5 never opened the pool in either stage."""
+    survival_full: float = 0.6
     """Survival at which the share reaches ``max_fraction`` (-)."""
     ema: float = 0.05
     """Smoothing factor of the measured survival per finished-episode batch (-)."""
