@@ -1,0 +1,11 @@
+- device=cuda
+- trainer.loggers=[jsonl]
+- trainer.progress_bar=false
+- trainer.save_every=25
+- trainer.time_budget_s=190
+- +ablation=ours
+- motion=lafan1
+- num_envs=15360
+- cache_dir=.gpudata/cache
+- matmul_precision=high
+- pretrain_checkpoint=benchmarks/runs/lafan1_stage1/checkpoints/iter_0006842.pt
