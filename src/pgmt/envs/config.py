@@ -197,8 +197,8 @@ class RecoveryConfig:
     survival_start: float = 0.2
     """Smoothed survival of finished episodes (1 without a tracking failure, else length /
     horizon) where the share starts to grow (-). Finished episodes over-represent short ones:
-    LAFAN1 policies sit at 0.34-0.39 after 90 GPU-minutes (`benchmarks/RESULTS.md`, session
-    22), so a start at 0.5 never opened the pool in either stage."""
+    the LAFAN1 runs sat at 0.34 (stage 1 after 90 GPU-minutes) and 0.25-0.39 (stage 2), so a
+    start at 0.5 never opened the pool (`benchmarks/RESULTS.md`, session 22)."""
     survival_full: float = 0.6
     """Survival at which the share reaches ``max_fraction`` (-)."""
     ema: float = 0.05
