@@ -38,12 +38,14 @@ def test_cost_uses_last_stage_and_skips_warmup():
             "stage": "stage2",
             "perf/s_per_iteration": 4.0,
             "perf/peak_gpu_mem_gib": 9.0,
+            "perf/card_mem_gib": 13.5,
         },
         {
             "iteration": 2,
             "stage": "stage2",
             "perf/s_per_iteration": 6.0,
             "perf/peak_gpu_mem_gib": 8.0,
+            "perf/card_mem_gib": 14.0,  # the card holds its most after torch's peak
         },
     ]
     cost = training_cost(rows, {"env": {"num_envs": 1024}})
@@ -52,12 +54,14 @@ def test_cost_uses_last_stage_and_skips_warmup():
         "iterations": 3,
         "s_per_iteration": 5.0,
         "peak_gpu_mem_gib": 9.0,
+        "card_mem_gib": 14.0,
         "envs_per_gpu": 1024,
         "world_size": 1,
         "gpu_minutes": pytest.approx((30.0 + 4.0 + 6.0) / 60),  # the warm-up iteration ran too
         "cards": None,  # no devices.jsonl: a run from before it
     }
     assert training_cost(rows, {}, stage="stage1")["s_per_iteration"] == 1.0
+    assert training_cost(rows, {}, stage="stage1")["card_mem_gib"] is None  # not logged then
     assert training_cost(rows, {}, world_size=4)["gpu_minutes"] == pytest.approx(4 * 40 / 60)
 
 

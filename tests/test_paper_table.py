@@ -75,6 +75,8 @@ def test_markdown_numbers_match_synthetic_episodes(results_dir):
         assert unbold[8] == "4,096"
         assert cells[0].startswith("**") == (row == best)
     assert "PGMT-AggregateCritic" not in rows  # in_table: false
+    # the VRAM column is torch's peak, not the card's: the notes say so beside the paper's
+    assert "torch's allocated peak" in md and r"training\_cost.card\_mem\_gib" in md
 
 
 def test_quoted_and_missing_rows(results_dir):

@@ -25,6 +25,8 @@ def test_trainer_runs_on_cuda_and_acts_with_the_updated_weights(tmp_path):
     # the collector acted with the weights being trained: the ratio starts at 1 every iteration
     assert all(r["ppo/initial_ratio_error"] < 1e-4 for r in records)
     assert records[-1]["perf/peak_gpu_mem_gib"] > 0
+    # torch's cache keeps what its peak reserved, so the card holds at least that peak
+    assert records[-1]["perf/card_mem_gib"] >= records[-1]["perf/peak_gpu_mem_gib"]
     # the phases, on the device's clock, fit inside the iteration's wall time
     for record in records:
         phases = [record[f"perf/{p}_s"] for p in ("collect", "advantage", "update")]

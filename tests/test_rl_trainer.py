@@ -79,7 +79,7 @@ def test_metrics_have_fixed_names_and_curve_is_drawn(tmp_path):
             record
         )
         assert record["stage"] == "stage1"
-        assert record["perf/peak_gpu_mem_gib"] == 0.0
+        assert record["perf/peak_gpu_mem_gib"] == 0.0 and record["perf/card_mem_gib"] == 0.0
         assert record["perf/env_steps_per_s"] > 0
         assert 1e-5 <= record["ppo/lr"] <= 1e-2
     # 32-step episodes (or shorter on leaving the box), 8 steps per iteration

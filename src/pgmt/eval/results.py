@@ -22,7 +22,8 @@ Schema (``schema_version`` = :data:`SCHEMA_VERSION`), a JSON object with
     ``by_level_motion_group``; each block has ``episodes``, ``completed``, ``completion``,
     ``completion_ci95`` [lo, hi], pooled errors, contact counts and ``contact_f1``);
   - ``training_cost``: ``stage``, ``iterations``, ``s_per_iteration``, ``peak_gpu_mem_gib``,
-    ``envs_per_gpu``, ``world_size`` (`pgmt.eval.training`), or ``null`` if unknown;
+    ``card_mem_gib``, ``envs_per_gpu``, ``world_size``, ``gpu_minutes``, ``cards``
+    (`pgmt.eval.training`), or ``null`` if unknown;
   - ``training_curves``: columns ``iteration``, ``stage``, ``episode/length_mean``,
     ``episode/timeout_rate`` copied from the run's ``metrics.jsonl`` at collection, or ``null``;
   - optional ``motion_set``: the evaluated motions' ``id``, ``dataset``, ``tag_rules``,

@@ -7,7 +7,10 @@
   (default: the last stage in the file, the one that produced the evaluated checkpoint),
   skipping its first ``warmup_iterations`` (compilation, CUDA-graph capture).
 - **peak VRAM** (GiB): maximum of ``perf/peak_gpu_mem_gib`` over the same iterations
-  (peak single-GPU memory; the trainer logs 0 on a CPU run, which counts as not measured).
+  (torch's allocated peak on one GPU; the trainer logs 0 on a CPU run, which counts as not
+  measured), and **card memory** (GiB): maximum of ``perf/card_mem_gib`` (the whole card in
+  use: torch's cache, mujoco-warp's buffers and the CUDA context beside torch's tensors; None
+  for a run from before the trainer logged it).
 - **envs per GPU**: the resolved config's ``num_envs`` (one env per rank, DESIGN §9), with
   ``world_size`` recorded beside it (from the run folder's ``seeds.json`` written by
   `pgmt.rl.rundir`, else a ``world_size`` config key, else 1).
@@ -105,6 +108,7 @@ def training_cost(
     timed = sel[warmup_iterations:] if len(sel) > warmup_iterations else sel
     s_iter = _finite(r.get("perf/s_per_iteration") for r in timed)
     mem = [m for m in _finite(r.get("perf/peak_gpu_mem_gib") for r in sel) if m > 0]
+    card = [m for m in _finite(r.get("perf/card_mem_gib") for r in sel) if m > 0]
     num_envs = find_key(config, "num_envs")
     if world_size is None:
         found = find_key(config, "world_size")
@@ -115,6 +119,7 @@ def training_cost(
         "iterations": len(sel),
         "s_per_iteration": sum(s_iter) / len(s_iter) if s_iter else None,
         "peak_gpu_mem_gib": max(mem) if mem else None,
+        "card_mem_gib": max(card) if card else None,
         "envs_per_gpu": None if num_envs is None else int(num_envs),
         "world_size": int(world_size),
         "gpu_minutes": sum(spent) * int(world_size) / 60 if spent else None,

@@ -182,6 +182,7 @@ def render_markdown(manifest: Manifest, rows: list[TableRow]) -> str:
         "Bold: best among rows evaluated by this project. "
         f"{MISSING_MD}: not available (not reported, or the row has no result file yet)."
     )
+    notes += [md_escape(n) for n in _cost_note(rows)]
     for r in rows:
         if r.status == "quoted":
             notes.append(
@@ -195,6 +196,17 @@ def render_markdown(manifest: Manifest, rows: list[TableRow]) -> str:
     if missing:
         notes.append("Missing (no result file): " + ", ".join(missing) + ".")
     return "\n".join(lines + [n if n == "" else f"- {n}" for n in notes]).rstrip() + "\n"
+
+
+def _cost_note(rows: list[TableRow]) -> list[str]:
+    if not any(r.status == "evaluated" for r in rows):
+        return []
+    return [
+        "Time and Max VRAM of evaluated rows: the mean wall-clock s per PPO iteration of the "
+        "evaluated stage on one card at the Envs/GPU shown, and torch's allocated peak on it. "
+        "The card holds more (torch's cache, mujoco-warp's buffers, the CUDA context): "
+        "training_cost.card_mem_gib in the row's result, where its run logged it."
+    ]
 
 
 def _paper_note(rows: list[TableRow]) -> str:
@@ -270,6 +282,7 @@ def render_latex_notes(rows: list[TableRow]) -> str:
     """The table's footnotes as a LaTeX paragraph (protocol, bold rule, quoted sources)."""
     notes = [tex_escape(n) for n in _protocol_note(rows)]
     notes.append("Bold: best among rows evaluated by this project; -- : not available.")
+    notes += [tex_escape(n) for n in _cost_note(rows)]
     for r in rows:
         if r.status == "quoted":
             mark = _TEX_MARKS.get(r.mark or "", "")

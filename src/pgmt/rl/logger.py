@@ -43,6 +43,7 @@ FIXED_METRICS = (
     "perf/env_steps_per_s",
     "perf/s_per_iteration",
     "perf/peak_gpu_mem_gib",
+    "perf/card_mem_gib",
     "time/wall_s",
 )
 

@@ -423,11 +423,14 @@ class Trainer:
         self.iteration += 1
         self.env_steps += steps
         self.wall_s = time.perf_counter() - self._clock_origin
-        peak = 0.0
+        peak = card = 0.0
         if self.device.type == "cuda":
             peak = torch.cuda.max_memory_allocated(self.device) / 2**30
+            # the whole card: torch's cache, mujoco-warp's buffers, the CUDA context, others
+            free, total = torch.cuda.mem_get_info(self.device)
+            card = (total - free) / 2**30
         if is_distributed():
-            metrics["dist/param_spread"], peak = self._rank_checks(peak)
+            metrics["dist/param_spread"], peak, card = self._rank_checks(peak, card)
         metrics.update(
             {
                 "iteration": self.iteration,
@@ -437,15 +440,16 @@ class Trainer:
                 "perf/s_per_iteration": elapsed,
                 **{f"perf/{name}_s": sec for name, sec in phases.seconds().items()},
                 "perf/peak_gpu_mem_gib": peak,
+                "perf/card_mem_gib": card,
                 "time/wall_s": self.wall_s,
             }
         )
         return metrics
 
-    def _rank_checks(self, peak_gib: float) -> tuple[float, float]:
-        """Data-parallel health: ``(spread, peak)``, the largest difference between ranks of
-        any parameter, buffer or normaliser statistic (0 while they stay identical) and the
-        peak GPU memory (GiB) of the fullest rank. Collective."""
+    def _rank_checks(self, peak_gib: float, card_gib: float) -> tuple[float, float, float]:
+        """Data-parallel health: ``(spread, peak, card)``, the largest difference between ranks
+        of any parameter, buffer or normaliser statistic (0 while they stay identical), and the
+        torch peak and card use (GiB) of the fullest rank. Collective."""
         replicated = [*self.model.parameters(), *self.model.buffers()]
         if self.normalizer is not None:
             replicated += list(self.normalizer.buffers())
@@ -453,9 +457,9 @@ class Trainer:
         if spread != 0.0:
             log.warning("iteration %d: parameters differ between ranks by up to %.3g (they "
                         "should stay identical)", self.iteration, spread)  # fmt: skip
-        peak = torch.tensor([peak_gib], device=self.device)
-        dist.all_reduce(peak, op=dist.ReduceOp.MAX)
-        return spread, float(peak.item())
+        memory = torch.tensor([peak_gib, card_gib], device=self.device)
+        dist.all_reduce(memory, op=dist.ReduceOp.MAX)
+        return spread, float(memory[0]), float(memory[1])
 
     def _install_signal_handlers(self) -> dict:
         if threading.current_thread() is not threading.main_thread():
